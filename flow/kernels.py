@@ -1,0 +1,198 @@
+"""Compiled primitives of the Section 5 scheme (numba, ``cache=True``).
+
+Everything here takes arrays and floats and fills preallocated arrays: no case
+objects, no Python callbacks. Symbols follow :mod:`flow.geometry`: vertex ``i``
+is ``x[i]``, edge ``i`` joins ``x[i-1]`` and ``x[i]`` (indices modulo N), vertex
+``i`` sits between edges ``i`` and ``i+1``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+TWO_PI = 2.0 * math.pi
+
+
+@njit(cache=True)
+def polygon_geometry(x, r, tx, ty, nu, nu_dual, r_dual, k, k_dual):
+    """Fill the Section 5 geometry of the closed polygon ``x`` (N, 2).
+
+    Returns ``(length, area, total_turning, i_min)`` with ``i_min`` the shortest edge.
+
+    Notes
+    -----
+    ``nu[0]`` in [0, 2 pi), ``nu[i+1] = nu[i] + atan2(det(t_i, t_i+1), t_i . t_i+1)``;
+    the wrap-around angle ``nu_{N}`` of edge 0 is ``nu[0] + total_turning``.
+    ``nu*_i = (nu_i + nu_{i+1}) / 2``, ``r*_i = (r_i + r_{i+1}) / 2``,
+    ``k_i = (nu*_i - nu*_{i-1}) / r_i``, ``k*_i = (k_i + k_{i+1}) / 2``.
+    """
+    n = x.shape[0]
+    length = 0.0
+    area = 0.0
+    i_min = 0
+    for i in range(n):
+        j = i - 1 if i > 0 else n - 1
+        dx = x[i, 0] - x[j, 0]
+        dy = x[i, 1] - x[j, 1]
+        ri = math.sqrt(dx * dx + dy * dy)
+        r[i] = ri
+        tx[i] = dx / ri
+        ty[i] = dy / ri
+        length += ri
+        area += x[j, 0] * x[i, 1] - x[i, 0] * x[j, 1]
+        if ri < r[i_min]:
+            i_min = i
+    area *= 0.5
+    a0 = math.atan2(ty[0], tx[0])
+    if a0 < 0.0:
+        a0 += TWO_PI
+    nu[0] = a0
+    for i in range(n - 1):
+        det = tx[i] * ty[i + 1] - ty[i] * tx[i + 1]
+        dot = tx[i] * tx[i + 1] + ty[i] * ty[i + 1]
+        nu[i + 1] = nu[i] + math.atan2(det, dot)
+    det = tx[n - 1] * ty[0] - ty[n - 1] * tx[0]
+    dot = tx[n - 1] * tx[0] + ty[n - 1] * ty[0]
+    nu_wrap = nu[n - 1] + math.atan2(det, dot)
+    turning = nu_wrap - nu[0]
+    for i in range(n - 1):
+        nu_dual[i] = 0.5 * (nu[i] + nu[i + 1])
+        r_dual[i] = 0.5 * (r[i] + r[i + 1])
+    nu_dual[n - 1] = 0.5 * (nu[n - 1] + nu_wrap)
+    r_dual[n - 1] = 0.5 * (r[n - 1] + r[0])
+    # nu*_{-1} is vertex N-1 seen one turn earlier.
+    k[0] = (nu_dual[0] - (nu_dual[n - 1] - turning)) / r[0]
+    for i in range(1, n):
+        k[i] = (nu_dual[i] - nu_dual[i - 1]) / r[i]
+    for i in range(n - 1):
+        k_dual[i] = 0.5 * (k[i] + k[i + 1])
+    k_dual[n - 1] = 0.5 * (k[n - 1] + k[0])
+    return length, area, turning, i_min
+
+
+@njit(cache=True)
+def solve_cyclic_tridiagonal(lower, diag, upper, rhs1, rhs2, out1, out2, work_c, work_z):
+    """Solve the periodic tridiagonal system for two right-hand sides in O(N).
+
+    Row ``i`` reads ``lower[i] y[i-1] + diag[i] y[i] + upper[i] y[i+1] = rhs[i]`` with
+    indices modulo N. Returns the smallest pivot modulus (0 means singular).
+
+    Notes
+    -----
+    Sherman-Morrison: the periodic closure adds the two corner entries
+    ``lower[0]`` and ``upper[N-1]``, written as a rank-one correction ``u v^T`` of a
+    plain tridiagonal matrix that Thomas' algorithm solves.
+    """
+    n = diag.shape[0]
+    corner_top = lower[0]  # A[0, N-1]
+    corner_bottom = upper[n - 1]  # A[N-1, 0]
+    gamma = -diag[0]
+    # Forward sweep on the modified matrix, for rhs1, rhs2 and u = (gamma, 0, ..., 0, corner_bottom).
+    b0 = diag[0] - gamma
+    min_pivot = abs(b0)
+    work_c[0] = upper[0] / b0
+    out1[0] = rhs1[0] / b0
+    out2[0] = rhs2[0] / b0
+    work_z[0] = gamma / b0
+    for i in range(1, n):
+        bi = diag[i]
+        if i == n - 1:
+            bi -= corner_bottom * corner_top / gamma
+        m = bi - lower[i] * work_c[i - 1]
+        if abs(m) < min_pivot:
+            min_pivot = abs(m)
+        work_c[i] = upper[i] / m
+        out1[i] = (rhs1[i] - lower[i] * out1[i - 1]) / m
+        out2[i] = (rhs2[i] - lower[i] * out2[i - 1]) / m
+        ui = corner_bottom if i == n - 1 else 0.0
+        work_z[i] = (ui - lower[i] * work_z[i - 1]) / m
+    for i in range(n - 2, -1, -1):
+        out1[i] -= work_c[i] * out1[i + 1]
+        out2[i] -= work_c[i] * out2[i + 1]
+        work_z[i] -= work_c[i] * work_z[i + 1]
+    denom = 1.0 + work_z[0] + corner_top * work_z[n - 1] / gamma
+    f1 = (out1[0] + corner_top * out1[n - 1] / gamma) / denom
+    f2 = (out2[0] + corner_top * out2[n - 1] / gamma) / denom
+    for i in range(n):
+        out1[i] -= f1 * work_z[i]
+        out2[i] -= f2 * work_z[i]
+    return min_pivot
+
+
+@njit(cache=True)
+def find_self_intersection(x):
+    """Return ``(i, j)`` of two non-adjacent edges that intersect, or ``(-1, -1)``.
+
+    Edge ``i`` joins ``x[i-1]`` and ``x[i]``. O(N^2) with a bounding-box reject.
+    """
+    n = x.shape[0]
+    for i in range(n):
+        ia = i - 1 if i > 0 else n - 1
+        ax0, ay0, ax1, ay1 = x[ia, 0], x[ia, 1], x[i, 0], x[i, 1]
+        axmin, axmax = min(ax0, ax1), max(ax0, ax1)
+        aymin, aymax = min(ay0, ay1), max(ay0, ay1)
+        for j in range(i + 2, n):
+            if i == 0 and j == n - 1:
+                continue
+            jb = j - 1
+            bx0, by0, bx1, by1 = x[jb, 0], x[jb, 1], x[j, 0], x[j, 1]
+            if max(bx0, bx1) < axmin or min(bx0, bx1) > axmax:
+                continue
+            if max(by0, by1) < aymin or min(by0, by1) > aymax:
+                continue
+            d1 = (bx1 - bx0) * (ay0 - by0) - (by1 - by0) * (ax0 - bx0)
+            d2 = (bx1 - bx0) * (ay1 - by0) - (by1 - by0) * (ax1 - bx0)
+            d3 = (ax1 - ax0) * (by0 - ay0) - (ay1 - ay0) * (bx0 - ax0)
+            d4 = (ax1 - ax0) * (by1 - ay0) - (ay1 - ay0) * (bx1 - ax0)
+            if ((d1 > 0.0) != (d2 > 0.0) or d1 == 0.0 or d2 == 0.0) and (
+                (d3 > 0.0) != (d4 > 0.0) or d3 == 0.0 or d4 == 0.0
+            ):
+                if d1 == 0.0 and d2 == 0.0:
+                    # Collinear: overlap only if the projections overlap (boxes already do).
+                    return i, j
+                return i, j
+    return -1, -1
+
+
+@njit(cache=True)
+def sample_image(img, box, channel, x1, x2):
+    """Bilinear sample of ``img[channel]`` (ny, nx) on the rectangle ``box`` = (x1min, x1max, x2min, x2max).
+
+    Pixel centres sit at ``x1min + (j + 1/2) h1``; row 0 is the top (largest x2), as in an image
+    file. Outside the rectangle the nearest border value is used.
+    """
+    ny = img.shape[1]
+    nx = img.shape[2]
+    fx = (x1 - box[0]) / (box[1] - box[0]) * nx - 0.5
+    fy = (box[3] - x2) / (box[3] - box[2]) * ny - 0.5
+    if fx < 0.0:
+        fx = 0.0
+    elif fx > nx - 1.0:
+        fx = nx - 1.0
+    if fy < 0.0:
+        fy = 0.0
+    elif fy > ny - 1.0:
+        fy = ny - 1.0
+    j0 = int(fx)
+    i0 = int(fy)
+    if j0 > nx - 2:
+        j0 = max(nx - 2, 0)
+    if i0 > ny - 2:
+        i0 = max(ny - 2, 0)
+    j1 = min(j0 + 1, nx - 1)
+    i1 = min(i0 + 1, ny - 1)
+    sx = fx - j0
+    sy = fy - i0
+    v00 = img[channel, i0, j0]
+    v01 = img[channel, i0, j1]
+    v10 = img[channel, i1, j0]
+    v11 = img[channel, i1, j1]
+    return (1.0 - sy) * ((1.0 - sx) * v00 + sx * v01) + sy * ((1.0 - sx) * v10 + sx * v11)
+
+
+def empty_image() -> np.ndarray:
+    """The placeholder image passed to laws that do not sample one."""
+    return np.zeros((1, 2, 2))
