@@ -33,22 +33,22 @@ from numba import njit
 from flow.kernels import sample_image
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def law_w(x1, x2, nu, k, img, box):
     return {w}
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def law_f(x1, x2, nu, img, box):
     return {f}
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def shape_phi(k):
     return {phi}
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def shape_dphi(k):
     return {dphi}
 '''

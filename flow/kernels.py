@@ -16,7 +16,7 @@ from numba import njit
 TWO_PI = 2.0 * math.pi
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def polygon_geometry(x, r, tx, ty, nu, nu_dual, r_dual, k, k_dual):
     """Fill the Section 5 geometry of the closed polygon ``x`` (N, 2).
 
@@ -73,7 +73,7 @@ def polygon_geometry(x, r, tx, ty, nu, nu_dual, r_dual, k, k_dual):
     return length, area, turning, i_min
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def solve_cyclic_tridiagonal(lower, diag, upper, rhs1, rhs2, out1, out2, work_c, work_z):
     """Solve the periodic tridiagonal system for two right-hand sides in O(N).
 
@@ -122,7 +122,7 @@ def solve_cyclic_tridiagonal(lower, diag, upper, rhs1, rhs2, out1, out2, work_c,
     return min_pivot
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def find_self_intersection(x):
     """Return ``(i, j)`` of two non-adjacent edges that intersect, or ``(-1, -1)``.
 
@@ -157,7 +157,7 @@ def find_self_intersection(x):
     return -1, -1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def sample_image(img, box, channel, x1, x2):
     """Bilinear sample of ``img[channel]`` (ny, nx) on the rectangle ``box`` = (x1min, x1max, x2min, x2max).
 

@@ -78,7 +78,7 @@ class NormalVelocity:
     def evaluate(self, x1, x2, nu, k):
         """``beta`` with numpy (for tests and post-processing; the loop uses compiled code)."""
         samplers = {}
-        if self.image.shape[1:] != (2, 2) or self.name in ("geodesic", "sharp-image"):
+        if self.name in ("geodesic", "sharp-image"):
             from flow.kernels import sample_image
 
             def channel(c):
@@ -86,14 +86,9 @@ class NormalVelocity:
 
             samplers = {"image": channel(0), "gamma": channel(0), "gamma_x1": channel(1),
                         "gamma_x2": channel(2)}
-        w = self.w.evaluate(x1=x1, x2=x2, nu=nu, k=k, **_used(self.w, samplers))
-        f = self.F.evaluate(x1=x1, x2=x2, nu=nu, **_used(self.F, samplers))
+        w = self.w.evaluate(x1=x1, x2=x2, nu=nu, k=k, **samplers)
+        f = self.F.evaluate(x1=x1, x2=x2, nu=nu, **samplers)
         return w * k + f
-
-
-def _used(expr: Expression, samplers: dict) -> dict:
-    text = expr.text
-    return {name: fn for name, fn in samplers.items() if f"{name}(" in text}
 
 
 def _w(text: str, where: str, functions=None) -> Expression:

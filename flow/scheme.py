@@ -47,7 +47,7 @@ def make_work(n: int) -> np.ndarray:
     return np.zeros((NWORK, n))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def compute_velocities(x, wk, law_w, law_f, shape_phi, shape_dphi, img, box,
                        tangential, kappa1, kappa2):
     """Geometry, normal and tangential velocities of the polygon ``x`` into ``wk``.
@@ -133,7 +133,7 @@ def compute_velocities(x, wk, law_w, law_f, shape_phi, shape_dphi, img, box,
     return length, area, turning, i_min, omega, info
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def adaptive_step(wk, n, lam):
     """The time step (5.1): ``r_min / (4 (1 + lambda)) (w*_max / r_min + |alpha|_max / 2)^-1``."""
     r_min = wk[R, 0]
@@ -149,7 +149,7 @@ def adaptive_step(wk, n, lam):
     return r_min / (4.0 * (1.0 + lam)) / (w_max / r_min + 0.5 * a_max)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def semi_implicit_step(x, x_new, wk, tau):
     """One step of Section 5 from the velocities in ``wk``; returns the smallest pivot.
 
@@ -182,7 +182,7 @@ def semi_implicit_step(x, x_new, wk, tau):
     return pivot
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def advance(x, x_prev, wk, state, target, land_on_target, max_steps,
             dt_fixed, lam, tangential, kappa1, kappa2,
             law_w, law_f, shape_phi, shape_dphi, img, box,

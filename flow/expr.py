@@ -1,0 +1,962 @@
+"""Safe arithmetic expressions from case files.
+
+A case file may give a law as text, e.g. ``w: 1 - 0.7*cos(6*nu)``. The text is
+parsed with :mod:`ast` against a strict whitelist and turned into a small tree
+of our own; nothing in a case file is ever handed to Python's ``eval``.
+
+Allowed
+-------
+* numeric literals (``int`` and ``float``; stored as ``float``),
+* the variables the caller names (``x1, x2, nu, k``, ...) and the constants ``pi`` and ``e``,
+* unary ``+ -``, binary ``+ - * / **`` and parentheses,
+* calls of ``abs sqrt exp log log10 sin cos tan asin acos atan atan2 sinh cosh tanh
+  min max sign hypot cbrt`` (``min``/``max`` take two or more arguments, ``atan2`` and
+  ``hypot`` two, the others one).
+
+Everything else (attributes, subscripts, strings, comparisons, keyword arguments,
+``^``, ...) is refused with an :class:`~flow.errors.ExpressionError` whose one-line
+message says where the text came from, the text and the rule.
+
+Constant subexpressions are folded in float arithmetic when parsed, and the tree is
+simplified (``0*x -> 0``, ``x*1 -> x``, ``x**1 -> x``, ...), both at parse time and when
+building symbolic derivatives.
+"""
+
+from __future__ import annotations
+
+import ast
+import difflib
+import keyword
+import math
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from flow.errors import ExpressionError
+
+__all__ = ["Expression", "parse_expression", "MAX_LENGTH", "MAX_DEPTH"]
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Longest accepted expression text, in characters.
+MAX_LENGTH = 2000
+#: Deepest accepted nesting of the parsed expression.
+MAX_DEPTH = 60
+
+# Tree nodes are plain tuples, so trees are hashable and compare structurally:
+#   ("num", v) ("var", name) ("neg", a) ("add"|"sub"|"mul"|"div"|"pow", a, b)
+#   ("call", fname, args)            a whitelisted function
+#   ("ext", name, template, args)    an internal function (numba source template)
+#   ("le", a, b, p, q)               p if a <= b else q (only built by derivative())
+Node = tuple[Any, ...]
+
+_CONSTANTS: dict[str, float] = {"pi": math.pi, "e": math.e}
+
+# name -> (minimum arity, maximum arity or None for n-ary)
+_ARITY: dict[str, tuple[int, int | None]] = {
+    "abs": (1, 1),
+    "sqrt": (1, 1),
+    "exp": (1, 1),
+    "log": (1, 1),
+    "log10": (1, 1),
+    "sin": (1, 1),
+    "cos": (1, 1),
+    "tan": (1, 1),
+    "asin": (1, 1),
+    "acos": (1, 1),
+    "atan": (1, 1),
+    "atan2": (2, 2),
+    "sinh": (1, 1),
+    "cosh": (1, 1),
+    "tanh": (1, 1),
+    "min": (2, None),
+    "max": (2, None),
+    "sign": (1, 1),
+    "hypot": (2, 2),
+    "cbrt": (1, 1),
+}
+
+_THIRD = 1.0 / 3.0
+
+
+def _sign(x: float) -> float:
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+
+
+def _cbrt(x: float) -> float:
+    return math.copysign(abs(x) ** _THIRD, x)
+
+
+_FOLD: dict[str, Callable[..., float]] = {
+    "abs": abs,
+    "sqrt": math.sqrt,
+    "exp": math.exp,
+    "log": math.log,
+    "log10": math.log10,
+    "sin": math.sin,
+    "cos": math.cos,
+    "tan": math.tan,
+    "asin": math.asin,
+    "acos": math.acos,
+    "atan": math.atan,
+    "atan2": math.atan2,
+    "sinh": math.sinh,
+    "cosh": math.cosh,
+    "tanh": math.tanh,
+    "min": min,
+    "max": max,
+    "sign": _sign,
+    "hypot": math.hypot,
+    "cbrt": _cbrt,
+}
+
+_NUMPY: dict[str, Callable[..., Any]] = {
+    "abs": np.abs,
+    "sqrt": np.sqrt,
+    "exp": np.exp,
+    "log": np.log,
+    "log10": np.log10,
+    "sin": np.sin,
+    "cos": np.cos,
+    "tan": np.tan,
+    "asin": np.arcsin,
+    "acos": np.arccos,
+    "atan": np.arctan,
+    "atan2": np.arctan2,
+    "sinh": np.sinh,
+    "cosh": np.cosh,
+    "tanh": np.tanh,
+    "min": np.minimum,
+    "max": np.maximum,
+    "sign": np.sign,
+    "hypot": np.hypot,
+    "cbrt": np.cbrt,
+}
+
+# Source templates valid inside a numba @njit function with `math` in scope.
+_SOURCE: dict[str, str] = {
+    "abs": "abs({0})",
+    "sqrt": "math.sqrt({0})",
+    "exp": "math.exp({0})",
+    "log": "math.log({0})",
+    "log10": "math.log10({0})",
+    "sin": "math.sin({0})",
+    "cos": "math.cos({0})",
+    "tan": "math.tan({0})",
+    "asin": "math.asin({0})",
+    "acos": "math.acos({0})",
+    "atan": "math.atan({0})",
+    "atan2": "math.atan2({0}, {1})",
+    "sinh": "math.sinh({0})",
+    "cosh": "math.cosh({0})",
+    "tanh": "math.tanh({0})",
+    "min": "min({0}, {1})",
+    "max": "max({0}, {1})",
+    "sign": "(1.0 if {0} > 0.0 else (-1.0 if {0} < 0.0 else 0.0))",
+    "hypot": "math.hypot({0}, {1})",
+    "cbrt": f"math.copysign(abs({{0}}) ** {_THIRD!r}, {{0}})",
+}
+
+_OPERATORS: dict[type, str] = {
+    ast.Add: "add",
+    ast.Sub: "sub",
+    ast.Mult: "mul",
+    ast.Div: "div",
+    ast.Pow: "pow",
+}
+
+_REFUSED_OPERATORS: dict[type, str] = {
+    ast.BitXor: "^",
+    ast.Mod: "%",
+    ast.FloorDiv: "//",
+    ast.MatMult: "@",
+    ast.LShift: "<<",
+    ast.RShift: ">>",
+    ast.BitAnd: "&",
+    ast.BitOr: "|",
+}
+
+# Constructs refused by a fixed rule: node type -> rule.
+_REFUSED_NODES: dict[type, str] = {
+    ast.Attribute: "attribute access is not allowed",
+    ast.Subscript: "subscripts are not allowed",
+    ast.Lambda: "lambdas are not allowed",
+    ast.ListComp: "comprehensions are not allowed",
+    ast.SetComp: "comprehensions are not allowed",
+    ast.DictComp: "comprehensions are not allowed",
+    ast.GeneratorExp: "comprehensions are not allowed",
+    ast.Compare: "comparisons are not allowed",
+    ast.BoolOp: "boolean operators (and, or) are not allowed",
+    ast.IfExp: "conditional expressions (a if c else b) are not allowed",
+    ast.JoinedStr: "f-strings are not allowed",
+    ast.FormattedValue: "f-strings are not allowed",
+    ast.NamedExpr: "assignment expressions (:=) are not allowed",
+    ast.Starred: "starred arguments are not allowed",
+    ast.Tuple: "tuples are not allowed",
+    ast.List: "lists are not allowed",
+    ast.Set: "sets are not allowed",
+    ast.Dict: "dicts are not allowed",
+    ast.Slice: "slices are not allowed",
+    ast.Await: "await is not allowed",
+    ast.Yield: "yield is not allowed",
+    ast.YieldFrom: "yield is not allowed",
+}
+
+
+class _FoldError(Exception):
+    """A constant subexpression that overflows or is not a finite real number."""
+
+
+def _num(value: float) -> Node:
+    if isinstance(value, complex):
+        raise _FoldError("is not a real number")
+    if math.isinf(value):
+        raise _FoldError("overflows")
+    if math.isnan(value):
+        raise _FoldError("is not finite")
+    return ("num", float(value))
+
+
+def _fold(func: Callable[..., Any], *args: float) -> Node:
+    try:
+        return _num(func(*args))
+    except OverflowError:
+        raise _FoldError("overflows") from None
+    except ZeroDivisionError:
+        raise _FoldError("is not finite (division by zero)") from None
+    except ValueError:
+        raise _FoldError("is not finite (outside the function's domain)") from None
+
+
+def _is_num(node: Node, value: float | None = None) -> bool:
+    return node[0] == "num" and (value is None or node[1] == value)
+
+
+# Smart constructors: fold constants and apply the simplification rules.
+
+
+def _neg(a: Node) -> Node:
+    if _is_num(a):
+        return ("num", -a[1])
+    if a[0] == "neg":
+        return a[1]
+    return ("neg", a)
+
+
+def _add(a: Node, b: Node) -> Node:
+    if _is_num(a) and _is_num(b):
+        return _fold(lambda u, v: u + v, a[1], b[1])
+    if _is_num(a, 0.0):
+        return b
+    if _is_num(b, 0.0):
+        return a
+    if b[0] == "neg":
+        return _sub(a, b[1])
+    return ("add", a, b)
+
+
+def _sub(a: Node, b: Node) -> Node:
+    if _is_num(a) and _is_num(b):
+        return _fold(lambda u, v: u - v, a[1], b[1])
+    if _is_num(b, 0.0):
+        return a
+    if _is_num(a, 0.0):
+        return _neg(b)
+    if b[0] == "neg":
+        return _add(a, b[1])
+    if a == b:
+        return ("num", 0.0)
+    return ("sub", a, b)
+
+
+def _mul(a: Node, b: Node) -> Node:
+    if _is_num(a) and _is_num(b):
+        return _fold(lambda u, v: u * v, a[1], b[1])
+    if _is_num(b):
+        a, b = b, a  # numeric factor first
+    if _is_num(a, 0.0):
+        return ("num", 0.0)
+    if _is_num(a, 1.0):
+        return b
+    if _is_num(a, -1.0):
+        return _neg(b)
+    if a[0] == "neg":
+        return _neg(_mul(a[1], b))
+    if b[0] == "neg":
+        return _neg(_mul(a, b[1]))
+    if _is_num(a) and b[0] == "mul" and _is_num(b[1]):
+        return _mul(_fold(lambda u, v: u * v, a[1], b[1][1]), b[2])
+    return ("mul", a, b)
+
+
+def _div(a: Node, b: Node) -> Node:
+    if _is_num(a) and _is_num(b):
+        return _fold(lambda u, v: u / v, a[1], b[1])
+    if _is_num(b, 1.0):
+        return a
+    if _is_num(b, -1.0):
+        return _neg(a)
+    if _is_num(a, 0.0):
+        return ("num", 0.0)
+    if a[0] == "neg":
+        return _neg(_div(a[1], b))
+    if b[0] == "neg":
+        return _neg(_div(a, b[1]))
+    return ("div", a, b)
+
+
+def _pow(a: Node, b: Node) -> Node:
+    if _is_num(a) and _is_num(b):
+        return _fold(lambda u, v: u**v, a[1], b[1])
+    if _is_num(b, 1.0):
+        return a
+    if _is_num(b, 0.0) or _is_num(a, 1.0):
+        return ("num", 1.0)
+    return ("pow", a, b)
+
+
+def _call(name: str, args: tuple[Node, ...]) -> Node:
+    if all(_is_num(arg) for arg in args):
+        return _fold(_FOLD[name], *(arg[1] for arg in args))
+    return ("call", name, args)
+
+
+def _choose_le(a: Node, b: Node, p: Node, q: Node) -> Node:
+    if p == q:
+        return p
+    if _is_num(a) and _is_num(b):
+        return p if a[1] <= b[1] else q
+    return ("le", a, b, p, q)
+
+
+_BINARY: dict[str, Callable[[Node, Node], Node]] = {
+    "add": _add,
+    "sub": _sub,
+    "mul": _mul,
+    "div": _div,
+    "pow": _pow,
+}
+
+
+def _names(node: Node, out: set[str]) -> set[str]:
+    kind = node[0]
+    if kind == "var":
+        out.add(node[1])
+    elif kind in ("neg", "add", "sub", "mul", "div", "pow", "le"):
+        for child in node[1:]:
+            _names(child, out)
+    elif kind == "call":
+        for child in node[2]:
+            _names(child, out)
+    elif kind == "ext":
+        for child in node[3]:
+            _names(child, out)
+    return out
+
+
+def _source(node: Node, names: Mapping[str, str]) -> str:
+    kind = node[0]
+    if kind == "num":
+        return f"({node[1]!r})" if math.copysign(1.0, node[1]) < 0.0 else repr(node[1])
+    if kind == "var":
+        return names.get(node[1], node[1])
+    if kind == "neg":
+        return f"(-{_source(node[1], names)})"
+    if kind in _BINARY:
+        op = {"add": "+", "sub": "-", "mul": "*", "div": "/", "pow": "**"}[kind]
+        return f"({_source(node[1], names)} {op} {_source(node[2], names)})"
+    if kind == "call":
+        return _SOURCE[node[1]].format(*(_source(arg, names) for arg in node[2]))
+    if kind == "ext":
+        return "(" + node[2].format(*(_source(arg, names) for arg in node[3])) + ")"
+    if kind == "le":
+        a, b, p, q = (_source(child, names) for child in node[1:])
+        return f"({p} if {a} <= {b} else {q})"
+    raise AssertionError(f"unknown node {kind!r}")  # pragma: no cover
+
+
+def _derivative(node: Node, var: str) -> Node:
+    """d node / d var, simplified; raises _NoDerivative for internal functions."""
+    kind = node[0]
+    if kind == "num":
+        return ("num", 0.0)
+    if kind == "var":
+        return ("num", 1.0 if node[1] == var else 0.0)
+    if var not in _names(node, set()):
+        return ("num", 0.0)
+    if kind == "neg":
+        return _neg(_derivative(node[1], var))
+    if kind == "le":
+        _, a, b, p, q = node
+        return _choose_le(a, b, _derivative(p, var), _derivative(q, var))
+    if kind == "ext":
+        raise _NoDerivative(node[1])
+    if kind in ("add", "sub"):
+        _, a, b = node
+        return _BINARY[kind](_derivative(a, var), _derivative(b, var))
+    if kind == "mul":
+        _, a, b = node
+        return _add(_mul(_derivative(a, var), b), _mul(a, _derivative(b, var)))
+    if kind == "div":
+        _, a, b = node
+        da, db = _derivative(a, var), _derivative(b, var)
+        if _is_num(db, 0.0):
+            return _div(da, b)
+        return _div(_sub(_mul(da, b), _mul(a, db)), _pow(b, ("num", 2.0)))
+    if kind == "pow":
+        _, a, b = node
+        da, db = _derivative(a, var), _derivative(b, var)
+        if _is_num(db, 0.0):
+            # Power rule: (a**c)' = c a**(c-1) a'.
+            return _mul(_mul(b, _pow(a, _sub(b, ("num", 1.0)))), da)
+        if _is_num(da, 0.0):
+            # (c**b)' = c**b log(c) b'.
+            return _mul(_mul(node, _call("log", (a,))), db)
+        # (a**b)' = a**b (b' log a + b a'/a).
+        return _mul(node, _add(_mul(db, _call("log", (a,))), _div(_mul(b, da), a)))
+    # A whitelisted function call.
+    name, args = node[1], node[2]
+    if len(args) == 2:
+        a, b = args
+        da, db = _derivative(a, var), _derivative(b, var)
+        if name == "min":
+            return _choose_le(a, b, da, db)
+        if name == "max":
+            return _choose_le(b, a, da, db)
+        if name == "atan2":  # atan2(a, b) = angle of (b, a)
+            return _div(_sub(_mul(b, da), _mul(a, db)), _add(_mul(a, a), _mul(b, b)))
+        if name == "hypot":
+            return _div(_add(_mul(a, da), _mul(b, db)), node)
+        raise AssertionError(f"unknown function {name!r}")  # pragma: no cover
+    (u,) = args
+    du = _derivative(u, var)
+    two = ("num", 2.0)
+    one = ("num", 1.0)
+    outer: dict[str, Callable[[], Node]] = {
+        "abs": lambda: _call("sign", (u,)),
+        "sqrt": lambda: _div(("num", 0.5), node),
+        "exp": lambda: node,
+        "log": lambda: _div(one, u),
+        "log10": lambda: _div(one, _mul(("num", math.log(10.0)), u)),
+        "sin": lambda: _call("cos", (u,)),
+        "cos": lambda: _neg(_call("sin", (u,))),
+        "tan": lambda: _div(one, _pow(_call("cos", (u,)), two)),
+        "asin": lambda: _div(one, _call("sqrt", (_sub(one, _pow(u, two)),))),
+        "acos": lambda: _neg(_div(one, _call("sqrt", (_sub(one, _pow(u, two)),)))),
+        "atan": lambda: _div(one, _add(one, _pow(u, two))),
+        "sinh": lambda: _call("cosh", (u,)),
+        "cosh": lambda: _call("sinh", (u,)),
+        "tanh": lambda: _sub(one, _pow(node, two)),
+        "sign": lambda: ("num", 0.0),
+        "cbrt": lambda: _mul(("num", _THIRD), _pow(_call("abs", (u,)), ("num", -2.0 / 3.0))),
+    }
+    return _mul(outer[name](), du)
+
+
+class _NoDerivative(Exception):
+    """An internal function whose argument depends on the variable."""
+
+
+def _evaluate(node: Node, values: Mapping[str, Any]) -> Any:
+    kind = node[0]
+    if kind == "num":
+        return node[1]
+    if kind == "var":
+        return values[node[1]]
+    if kind == "neg":
+        return np.negative(_evaluate(node[1], values))
+    if kind == "add":
+        return np.add(_evaluate(node[1], values), _evaluate(node[2], values))
+    if kind == "sub":
+        return np.subtract(_evaluate(node[1], values), _evaluate(node[2], values))
+    if kind == "mul":
+        return np.multiply(_evaluate(node[1], values), _evaluate(node[2], values))
+    if kind == "div":
+        return np.divide(_evaluate(node[1], values), _evaluate(node[2], values))
+    if kind == "pow":
+        return np.power(_evaluate(node[1], values), _evaluate(node[2], values))
+    if kind == "call":
+        return _NUMPY[node[1]](*(_evaluate(arg, values) for arg in node[2]))
+    if kind == "ext":
+        return values[node[1]](*(_evaluate(arg, values) for arg in node[3]))
+    if kind == "le":
+        a, b, p, q = (_evaluate(child, values) for child in node[1:])
+        return np.where(np.less_equal(a, b), p, q)
+    raise AssertionError(f"unknown node {kind!r}")  # pragma: no cover
+
+
+def _externals(node: Node, out: set[str]) -> set[str]:
+    kind = node[0]
+    if kind == "ext":
+        out.add(node[1])
+        for child in node[3]:
+            _externals(child, out)
+    elif kind == "call":
+        for child in node[2]:
+            _externals(child, out)
+    elif kind in ("neg", "add", "sub", "mul", "div", "pow", "le"):
+        for child in node[1:]:
+            _externals(child, out)
+    return out
+
+
+def _message(where: str, text: object, rule: str) -> str:
+    shown = text if isinstance(text, str) else repr(text)
+    if len(shown) > 100:
+        shown = shown[:97] + "..."
+    head = f"{where} = {shown!r}" if where else repr(shown)
+    return f"{head}: {rule}"
+
+
+@dataclass(frozen=True)
+class Expression:
+    """A parsed, whitelisted arithmetic expression; build it with :func:`parse_expression`.
+
+    Instances are immutable and hashable; two expressions are equal when their
+    canonical text and their variables are equal.
+
+    Attributes
+    ----------
+    text : str
+        Canonical source, the same as ``to_source()``.
+    variables : tuple of str
+        The variable names the expression may use, in the caller's order.
+    """
+
+    text: str
+    variables: tuple[str, ...]
+    _tree: Node = field(repr=False, compare=False)
+    _where: str = field(default="", repr=False, compare=False)
+
+    def names(self) -> frozenset[str]:
+        """The variables the (simplified) expression actually uses."""
+        return frozenset(_names(self._tree, set()))
+
+    def is_constant(self) -> bool:
+        """True if the expression folded to a single number.
+
+        An internal function of constant arguments (``image(0.5, 0.5)``) is not constant.
+        """
+        return _is_num(self._tree)
+
+    def _error(self, rule: str) -> ExpressionError:
+        return ExpressionError(_message(self._where, self.text, rule))
+
+    def derivative(self, var: str) -> Expression:
+        """Symbolic derivative with respect to ``var``, simplified.
+
+        Parameters
+        ----------
+        var : str
+            One of :attr:`variables`.
+
+        Returns
+        -------
+        Expression
+            With the same variables; ``0.0`` if the expression does not use ``var``.
+
+        Raises
+        ------
+        ExpressionError
+            If ``var`` is not a variable, if an internal function's argument depends
+            on ``var`` (internal functions have no symbolic derivative), or if a
+            folded constant of the derivative overflows or is not finite.
+
+        Notes
+        -----
+        ``abs' = sign``, ``sign' = 0``, ``min``/``max`` choose the derivative of the
+        smaller/larger argument (of the first one on ties), ``cbrt'(x) = |x|**(-2/3)/3``;
+        ``a**c`` with constant ``c`` uses the power rule, otherwise
+        ``(a**b)' = a**b (b' log a + b a'/a)``.
+        """
+        if var not in self.variables:
+            raise self._error(
+                f"cannot differentiate with respect to {var!r} (variables: "
+                f"{', '.join(self.variables) or 'none'})"
+            )
+        try:
+            tree = _derivative(self._tree, var)
+        except _NoDerivative as exc:
+            raise self._error(
+                f"function {exc.args[0]!r} has no symbolic derivative (d/d{var})"
+            ) from None
+        except _FoldError as exc:
+            raise self._error(f"a constant in the derivative d/d{var} {exc.args[0]}") from None
+        return Expression(_source(tree, {}), self.variables, tree, self._where)
+
+    def evaluate(self, /, **values: Any) -> float | FloatArray:
+        """Evaluate with NumPy, broadcasting the variables against each other.
+
+        Parameters
+        ----------
+        **values : float, array_like or callable
+            A value for every variable the expression uses (others may be given and
+            take part in broadcasting); a NumPy callable for every internal function
+            (``image=lambda x1, x2: ...``).
+
+        Returns
+        -------
+        float or ndarray
+            A float if every given variable is a scalar, otherwise an array of the
+            broadcast shape of the given variables (also for a constant expression).
+
+        Raises
+        ------
+        ExpressionError
+            For a missing or unknown name, a non-numeric value or incompatible shapes.
+
+        Notes
+        -----
+        Floating point warnings are silenced: ternary choices evaluate both branches
+        with ``np.where``, and the compiled twin (:meth:`to_source`) does not warn
+        either. Non-finite results come back as ``inf``/``nan``; check them.
+        """
+        externals = _externals(self._tree, set())
+        unknown = sorted(set(values) - set(self.variables) - externals)
+        if unknown:
+            raise self._error(
+                f"unknown name {unknown[0]!r} passed to evaluate() (variables: "
+                f"{', '.join(self.variables) or 'none'})"
+            )
+        missing = sorted((self.names() | externals) - set(values))
+        if missing:
+            name = missing[0]
+            if name in externals:
+                raise self._error(
+                    f"internal function {name!r} needs a NumPy callable: evaluate({name}=...)"
+                )
+            raise self._error(f"no value for variable {name!r}")
+        arrays: dict[str, Any] = {}
+        for name, value in values.items():
+            if name in externals:
+                if not callable(value):
+                    raise self._error(f"internal function {name!r} must be given a callable")
+                arrays[name] = value
+                continue
+            try:
+                arrays[name] = np.asarray(value, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise self._error(
+                    f"variable {name!r} must be a number or an array of numbers"
+                ) from None
+        try:
+            shape = np.broadcast_shapes(
+                *(arrays[name].shape for name in values if name not in externals)
+            )
+            with np.errstate(all="ignore"):
+                result = np.asarray(_evaluate(self._tree, arrays), dtype=np.float64)
+                if result.shape != shape:
+                    full = np.broadcast_shapes(shape, result.shape)
+                    result = np.array(np.broadcast_to(result, full))
+        except ValueError as exc:
+            raise self._error(f"cannot broadcast the values: {exc}") from None
+        if result.shape == ():
+            return float(result)
+        return result
+
+    def to_source(self, names: Mapping[str, str] | None = None) -> str:
+        """Python source of the expression for a numba ``@njit`` function with ``math`` in scope.
+
+        Parameters
+        ----------
+        names : mapping of str to str, optional
+            New names for some or all variables (``{"k": "k[i]"}``); a name that is not
+            an identifier is put in parentheses.
+
+        Returns
+        -------
+        str
+            Fully parenthesised; numbers as float literals, functions as ``math.sin``,
+            ``abs``, ``min(a, b)``, ``max(a, b)``, and ``sign`` and the derivatives of
+            ``abs``/``min``/``max`` as conditional expressions.
+        """
+        if names is None:
+            return self.text
+        rename: dict[str, str] = {}
+        for var, new in names.items():
+            if var not in self.variables:
+                raise self._error(
+                    f"to_source(): cannot rename {var!r}, not a variable (variables: "
+                    f"{', '.join(self.variables) or 'none'})"
+                )
+            if not isinstance(new, str) or not new.strip():
+                raise self._error(f"to_source(): new name for {var!r} must be a non-empty string")
+            rename[var] = new if new.isidentifier() else f"({new})"
+        return _source(self._tree, rename)
+
+
+class _Converter:
+    """Turns a Python ``ast`` expression into a whitelisted tree."""
+
+    def __init__(
+        self,
+        text: str,
+        variables: tuple[str, ...],
+        functions: Mapping[str, tuple[int, str]],
+        where: str,
+    ) -> None:
+        self.text = text
+        self.variables = variables
+        self.functions = functions
+        self.where = where
+
+    def error(self, rule: str) -> ExpressionError:
+        return ExpressionError(_message(self.where, self.text, rule))
+
+    def segment(self, node: ast.AST) -> str:
+        return ast.get_source_segment(self.text, node) or ast.unparse(node)
+
+    def allowed(self) -> list[str]:
+        return [*self.variables, *_CONSTANTS, *_ARITY, *self.functions]
+
+    def unknown(self, name: str) -> ExpressionError:
+        close = difflib.get_close_matches(name, self.allowed(), n=3)
+        if close:
+            hint = "did you mean " + " or ".join(repr(c) for c in close) + "?"
+        else:
+            hint = "allowed: " + ", ".join(self.allowed())
+        return self.error(f"unknown name {name!r} ({hint})")
+
+    def fold(self, node: ast.AST, build: Callable[[], Node]) -> Node:
+        try:
+            return build()
+        except _FoldError as exc:
+            raise self.error(f"constant {self.segment(node)!r} {exc.args[0]}") from None
+
+    def convert(self, node: ast.AST) -> Node:
+        if isinstance(node, ast.Constant):
+            return self.constant(node)
+        if isinstance(node, ast.Name):
+            return self.name(node)
+        if isinstance(node, ast.UnaryOp):
+            if isinstance(node.op, ast.UAdd):
+                return self.convert(node.operand)
+            if isinstance(node.op, ast.USub):
+                operand = self.convert(node.operand)
+                return _neg(operand)
+            op = "not" if isinstance(node.op, ast.Not) else "~"
+            raise self.error(f"operator {op!r} is not allowed")
+        if isinstance(node, ast.BinOp):
+            kind = _OPERATORS.get(type(node.op))
+            if kind is None:
+                op = _REFUSED_OPERATORS.get(type(node.op), type(node.op).__name__)
+                hint = "; use '**' for powers" if op == "^" else ""
+                raise self.error(f"operator {op!r} is not allowed{hint}")
+            left, right = self.convert(node.left), self.convert(node.right)
+            return self.fold(node, lambda: _BINARY[kind](left, right))
+        if isinstance(node, ast.Call):
+            return self.call(node)
+        rule = _REFUSED_NODES.get(type(node))
+        if rule is None:
+            rule = f"{type(node).__name__} is not allowed"
+        if isinstance(node, ast.Attribute):
+            rule = f"attribute access '.{node.attr}' is not allowed"
+        raise self.error(rule)
+
+    def constant(self, node: ast.Constant) -> Node:
+        value = node.value
+        if isinstance(value, bool) or value is None or value is Ellipsis:
+            raise self.error(f"{value!r} is not a number")
+        if isinstance(value, (str, bytes)):
+            raise self.error(f"strings are not allowed ({self.segment(node)})")
+        if isinstance(value, complex):
+            raise self.error(f"complex numbers are not allowed ({self.segment(node)})")
+        if isinstance(value, int):
+            try:
+                value = float(value)
+            except OverflowError:
+                raise self.error(f"number {self.segment(node)!r} overflows") from None
+        if isinstance(value, float):
+            if not math.isfinite(value):
+                raise self.error(f"number {self.segment(node)!r} overflows")
+            return ("num", value)
+        raise self.error(f"{type(value).__name__} literals are not allowed")  # pragma: no cover
+
+    def name(self, node: ast.Name) -> Node:
+        name = node.id
+        if name in self.variables:
+            return ("var", name)
+        if name in _CONSTANTS:
+            return ("num", _CONSTANTS[name])
+        if name in _ARITY or name in self.functions:
+            raise self.error(f"{name!r} is a function; call it as {name}(...)")
+        raise self.unknown(name)
+
+    def call(self, node: ast.Call) -> Node:
+        if not isinstance(node.func, ast.Name):
+            if isinstance(node.func, ast.Attribute):
+                raise self.error(f"attribute access '.{node.func.attr}' is not allowed")
+            raise self.error(f"only named functions can be called ({self.segment(node.func)!r})")
+        name = node.func.id
+        if node.keywords:
+            raise self.error(f"keyword arguments are not allowed (in {name}(...))")
+        if any(isinstance(arg, ast.Starred) for arg in node.args):
+            raise self.error(f"starred arguments are not allowed (in {name}(...))")
+        if name in self.variables:
+            raise self.error(f"{name!r} is a variable, not a function")
+        if name in _CONSTANTS:
+            raise self.error(f"{name!r} is a constant, not a function")
+        n = len(node.args)
+        if name in self.functions:
+            arity, template = self.functions[name]
+            if n != arity:
+                raise self.error(f"{name}() takes {_plural(arity)}, got {n}")
+            args = tuple(self.convert(arg) for arg in node.args)
+            return ("ext", name, template, args)
+        if name not in _ARITY:
+            raise self.unknown(name)
+        low, high = _ARITY[name]
+        if n < low or (high is not None and n > high):
+            if high is None:
+                expected = f"at least {_plural(low)}"
+            else:
+                expected = _plural(low)
+            raise self.error(f"{name}() takes {expected}, got {n}")
+        args = tuple(self.convert(arg) for arg in node.args)
+        if name in ("min", "max"):
+            # n-ary min/max folded pairwise: min(a, b, c) = min(min(a, b), c).
+            result = args[0]
+            for arg in args[1:]:
+                result = self.fold(node, lambda a=result, b=arg: _call(name, (a, b)))
+            return result
+        return self.fold(node, lambda: _call(name, args))
+
+
+def _plural(n: int) -> str:
+    return f"{n} argument" + ("" if n == 1 else "s")
+
+
+def _depth(root: ast.AST) -> int:
+    """Deepest nesting of expression nodes, computed without recursion."""
+    deepest = 0
+    stack: list[tuple[ast.AST, int]] = [(root, 1)]
+    while stack:
+        node, depth = stack.pop()
+        deepest = max(deepest, depth)
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.expr):
+                stack.append((child, depth + 1))
+    return deepest
+
+
+def _check_names(
+    variables: object, functions: object, where: str
+) -> tuple[tuple[str, ...], dict[str, tuple[int, str]]]:
+    def fail(rule: str) -> ExpressionError:
+        prefix = f"{where}: " if where else ""
+        return ExpressionError(f"{prefix}{rule}")
+
+    if isinstance(variables, str) or not isinstance(variables, Sequence):
+        raise fail(f"variables must be a sequence of names, got {variables!r}")
+    reserved = {*_CONSTANTS, *_ARITY, "math"}
+    names: list[str] = []
+    for var in variables:
+        if not isinstance(var, str) or not var.isidentifier() or keyword.iskeyword(var):
+            raise fail(f"variable name {var!r} is not an identifier")
+        if var in reserved:
+            raise fail(f"variable name {var!r} is reserved (a constant, function or 'math')")
+        if var in names:
+            raise fail(f"variable name {var!r} is given twice")
+        names.append(var)
+    table: dict[str, tuple[int, str]] = {}
+    if functions is None:
+        return tuple(names), table
+    if not isinstance(functions, Mapping):
+        raise fail(f"functions must be a mapping, got {functions!r}")
+    for name, spec in functions.items():
+        if not isinstance(name, str) or not name.isidentifier() or keyword.iskeyword(name):
+            raise fail(f"function name {name!r} is not an identifier")
+        if name in reserved or name in names:
+            raise fail(f"function name {name!r} clashes with a variable, constant or function")
+        if (
+            not isinstance(spec, tuple)
+            or len(spec) != 2
+            or not isinstance(spec[0], int)
+            or isinstance(spec[0], bool)
+            or spec[0] < 0
+            or not isinstance(spec[1], str)
+        ):
+            raise fail(f"function {name!r} must be given as (arity, template), got {spec!r}")
+        arity, template = spec
+        try:
+            template.format(*(["x"] * arity))
+        except (IndexError, KeyError, ValueError) as exc:
+            raise fail(f"template {template!r} of function {name!r} is invalid: {exc}") from None
+        table[name] = (arity, template)
+    return tuple(names), table
+
+
+def parse_expression(
+    text: str,
+    variables: Sequence[str],
+    *,
+    functions: Mapping[str, tuple[int, str]] | None = None,
+    where: str = "",
+) -> Expression:
+    """Parse user text into an :class:`Expression` against a strict whitelist.
+
+    Parameters
+    ----------
+    text : str
+        The expression, e.g. ``"1 - 0.7*cos(6*nu)"``; at most 2000 characters.
+    variables : sequence of str
+        The variable names the text may use, e.g. ``("x1", "x2", "nu", "k")``.
+    functions : mapping of str to (int, str), optional
+        Internal functions for built-in laws only: name -> (arity, numba source
+        template with ``{0}, {1}, ...`` placeholders), e.g.
+        ``{"image": (2, "sample_image(img, box, 0, {0}, {1})")}``. They have no
+        symbolic derivative, and :meth:`Expression.evaluate` needs a callable for each.
+    where : str
+        Prefix of error messages, e.g. ``"cases/x/case.yaml: velocity.w"``.
+
+    Returns
+    -------
+    Expression
+        Constant subexpressions folded and the tree simplified.
+
+    Raises
+    ------
+    ExpressionError
+        For anything that is not whitelisted arithmetic, for a constant that
+        overflows or is not finite, for text that is empty, too long or nested
+        deeper than 60 levels. No other exception escapes.
+    """
+    names, table = _check_names(variables, functions, where)
+    if not isinstance(text, str):
+        raise ExpressionError(
+            _message(where, text, f"must be a string, got {type(text).__name__}")
+        )
+    if len(text) > MAX_LENGTH:
+        raise ExpressionError(
+            _message(where, text, f"is too long ({len(text)} > {MAX_LENGTH} characters)")
+        )
+    source = text.strip()
+    if not source:
+        raise ExpressionError(_message(where, text, "is empty"))
+    try:
+        with warnings.catch_warnings():
+            # Invalid escapes in string literals warn; the literal is refused anyway.
+            warnings.simplefilter("ignore")
+            tree = ast.parse(source, mode="eval")
+    except SyntaxError as exc:
+        position = f" at line {exc.lineno}, column {exc.offset}" if exc.lineno else ""
+        raise ExpressionError(_message(where, text, f"syntax error{position}: {exc.msg}")) from None
+    except (RecursionError, MemoryError, ValueError, OverflowError) as exc:
+        raise ExpressionError(
+            _message(where, text, f"cannot be parsed ({type(exc).__name__})")
+        ) from None
+    depth = _depth(tree.body)
+    if depth > MAX_DEPTH:
+        raise ExpressionError(
+            _message(where, text, f"is nested too deeply ({depth} > {MAX_DEPTH} levels)")
+        )
+    converter = _Converter(source, names, table, where)
+    try:
+        node = converter.convert(tree.body)
+    except RecursionError:  # pragma: no cover - depth is bounded above
+        raise ExpressionError(_message(where, text, "is nested too deeply")) from None
+    return Expression(_source(node, {}), names, node, where)
