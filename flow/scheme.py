@@ -38,8 +38,8 @@ FAIL_NONFINITE, FAIL_COLLAPSE, FAIL_TURNING, FAIL_STEP, FAIL_CURVATURE, FAIL_SIN
 )
 
 # Indices of the state vector passed in and out of advance().
-S_T, S_STEP, S_A_PREV, S_L_PREV, S_HAS_PREV, S_DT, S_INFO, S_LENGTH, S_AREA = range(9)
-NSTATE = 9
+S_T, S_STEP, S_A_PREV, S_L_PREV, S_HAS_PREV, S_DT, S_INFO, S_LENGTH, S_AREA, S_OMEGA = range(10)
+NSTATE = 10
 
 
 def make_work(n: int) -> np.ndarray:
@@ -196,7 +196,7 @@ def advance(x, x_prev, wk, state, target, land_on_target, max_steps,
     x_prev : ndarray of shape (N, 2)
         Receives the last polygon that passed every check (the state kept on breakdown).
     state : ndarray of shape (NSTATE,)
-        ``t, step, A_prev, L_prev, has_prev, dt, info, L, A`` in and out.
+        ``t, step, A_prev, L_prev, has_prev, dt, info, L, A, omega`` in and out.
     target : float
         Time to reach; with ``land_on_target`` the last step is shortened to land on it.
     dt_fixed : float
@@ -226,6 +226,7 @@ def advance(x, x_prev, wk, state, target, land_on_target, max_steps,
             x, wk, law_w, law_f, shape_phi, shape_dphi, img, box, tangential, kappa1, kappa2)
         state[S_LENGTH] = length
         state[S_AREA] = area
+        state[S_OMEGA] = omega
         if not (math.isfinite(length) and math.isfinite(area)):
             status = FAIL_NONFINITE
             state[S_INFO] = -1

@@ -260,6 +260,7 @@ def evolve(
     start: Snapshot | None = None,
     area0: float | None = None,
     check_intersections: bool = True,
+    poll_steps: int | None = None,
 ) -> EvolveResult:
     """Evolve the closed polygon ``x0`` by ``beta n + alpha t`` with the scheme of Section 5.
 
@@ -280,6 +281,11 @@ def evolve(
         Resume from this state (``t``, ``step``, ``index``); its output is not repeated.
     area0 : float
         ``A0`` of the stopping rule ``A / A0 < delta`` (the initial area when not resuming).
+    check_intersections : bool
+        Look for self-intersections (O(N^2)) at every output and sample time.
+    poll_steps : int, optional
+        Also poll ``should_stop`` every this many steps (the compiled loop returns to Python
+        only then); results do not depend on it.
 
     Returns
     -------
@@ -309,7 +315,8 @@ def evolve(
     def next_output_time(i: int) -> float:
         return (i + 1) * cadence.every if cadence.every else math.inf
 
-    def make_snapshot(computed=True, omega=None, xs=None, ts=None, steps=None) -> Snapshot:
+    def make_snapshot(computed=True, xs=None, ts=None, steps=None) -> Snapshot:
+        omega = float(state[scheme.S_OMEGA]) if computed else None
         return _snapshot(compiled, x if xs is None else xs, t if ts is None else ts,
                          step if steps is None else steps, float(state[scheme.S_DT]), index,
                          computed, omega)
@@ -331,10 +338,13 @@ def evolve(
             target = min(target, samples[next_sample])
         land = target == tc.end
         budget = tc.max_steps - step
-        by_steps = False
+        limit = "max-steps"
         if cadence.every_steps and cadence.every_steps - step % cadence.every_steps <= budget:
             budget = cadence.every_steps - step % cadence.every_steps
-            by_steps = True
+            limit = "output"
+        if poll_steps and poll_steps < budget:
+            budget = poll_steps
+            limit = "poll"
         status_code = scheme.advance(
             x, x_prev, compiled.wk, state, target, land, max(budget, 0), dt_fixed, tc.lam,
             tangential.mode, tangential.kappa1, tangential.kappa2,
@@ -360,13 +370,13 @@ def evolve(
         if status_code == scheme.STOP_STATIONARY:
             reason = "stationary"
             break
-        if status_code == scheme.MAX_STEPS and not by_steps:
+        if status_code == scheme.MAX_STEPS and limit == "max-steps":
             reason = "max-steps"
             break
         if t >= tc.end:
             reason = "end"
             break
-        if t >= next_output_time(index) or (status_code == scheme.MAX_STEPS and by_steps):
+        if t >= next_output_time(index) or (status_code == scheme.MAX_STEPS and limit == "output"):
             index += 1
             emit(make_snapshot())
         if should_stop is not None and should_stop():
