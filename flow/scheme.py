@@ -221,9 +221,13 @@ def advance(x, x_prev, wk, state, target, land_on_target, max_steps,
     has_prev = state[S_HAS_PREV] > 0.0
     steps_here = 0
     status = REACHED
+    # Two buffers swap roles each step: `cur` is the polygon being checked, `other` the
+    # last one that passed every check (kept on breakdown).
+    cur = x
+    other = x_prev
     while True:
         length, area, turning, i_min, omega, info = compute_velocities(
-            x, wk, law_w, law_f, shape_phi, shape_dphi, img, box, tangential, kappa1, kappa2)
+            cur, wk, law_w, law_f, shape_phi, shape_dphi, img, box, tangential, kappa1, kappa2)
         state[S_LENGTH] = length
         state[S_AREA] = area
         state[S_OMEGA] = omega
@@ -243,20 +247,21 @@ def advance(x, x_prev, wk, state, target, land_on_target, max_steps,
             status = FAIL_CURVATURE
             state[S_INFO] = info
             break
-        bad = -1
+        # One sum is finite only if every term is; look for the culprit only then.
+        total = 0.0
         for i in range(n):
-            if not (math.isfinite(wk[ALPHA, i]) and math.isfinite(wk[BETA, i])
-                    and math.isfinite(wk[W_DUAL, i]) and math.isfinite(wk[F_DUAL, i])):
-                bad = i
-                break
-        if bad >= 0:
+            total += (abs(wk[ALPHA, i]) + abs(wk[BETA, i]) + abs(wk[W_DUAL, i])
+                      + abs(wk[F_DUAL, i]))
+        if not math.isfinite(total):
+            bad = 0
+            for i in range(n):
+                if not (math.isfinite(wk[ALPHA, i]) and math.isfinite(wk[BETA, i])
+                        and math.isfinite(wk[W_DUAL, i]) and math.isfinite(wk[F_DUAL, i])):
+                    bad = i
+                    break
             status = FAIL_NONFINITE
             state[S_INFO] = bad
             break
-        # The state passed every check: it is the one kept if the next step breaks down.
-        for i in range(n):
-            x_prev[i, 0] = x[i, 0]
-            x_prev[i, 1] = x[i, 1]
         if has_prev:
             if stop_area_ratio > 0.0 and area / area0 < stop_area_ratio:
                 status = STOP_AREA
@@ -286,7 +291,8 @@ def advance(x, x_prev, wk, state, target, land_on_target, max_steps,
             status = FAIL_STEP
             state[S_INFO] = tau
             break
-        pivot = semi_implicit_step(x_prev, x, wk, tau)
+        pivot = semi_implicit_step(cur, other, wk, tau)
+        cur, other = other, cur
         if not pivot > 0.0:
             status = FAIL_SINGULAR
             state[S_INFO] = -1
@@ -301,6 +307,19 @@ def advance(x, x_prev, wk, state, target, land_on_target, max_steps,
         a_prev = area
         l_prev = length
         has_prev = True
+    if steps_here % 2 == 1:
+        # `cur` is x_prev's buffer: hand the arrays back in their roles.
+        for i in range(n):
+            a0 = x[i, 0]
+            a1 = x[i, 1]
+            x[i, 0] = x_prev[i, 0]
+            x[i, 1] = x_prev[i, 1]
+            x_prev[i, 0] = a0
+            x_prev[i, 1] = a1
+    elif steps_here == 0:
+        for i in range(n):
+            x_prev[i, 0] = x[i, 0]
+            x_prev[i, 1] = x[i, 1]
     state[S_T] = t
     state[S_STEP] = step
     state[S_A_PREV] = a_prev

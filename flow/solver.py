@@ -395,9 +395,12 @@ def evolve(
             reason = _FAILURES[status_code]
             r_min = float(compiled.wk[scheme.R].min())
             message = _failure_message(reason, float(state[scheme.S_INFO]), step, t, r_min)
-            good_step = max(step - 1, 0) if status_code != scheme.FAIL_STEP else step
-            good_t = t - float(state[scheme.S_DT]) if good_step < step else t
-            final = make_snapshot(computed=False, xs=x_prev, ts=good_t, steps=good_step)
+            if status_code == scheme.FAIL_STEP or step == 0:
+                # The current polygon passed its checks; only the next step could not be taken.
+                final = make_snapshot(computed=False)
+            else:
+                final = make_snapshot(computed=False, xs=x_prev, ts=t - float(state[scheme.S_DT]),
+                                      steps=step - 1)
     else:
         status = "stopped" if reason == "user" else "finished"
         final = make_snapshot()
