@@ -2,10 +2,11 @@
 
 The four functions the time loop calls per point (``w``, ``F``, ``phi``,
 ``phi'``) are written as Python source from their whitelisted expressions into
-a small module in the kernel cache directory, named by a hash of its text, and
-imported from there. Because the module is importable by name, numba's
-``cache=True`` works for it and for the time loop that receives it: a later
-process with the same law starts without compiling.
+a small module in the kernel cache directory, together with a copy of the time
+loop of :mod:`flow.scheme`, named by a hash of its text, and imported from
+there. Because the module is importable by name and self-contained, numba's
+``cache=True`` works for it: a later process with the same law starts without
+compiling, and a change of the scheme's source gives a new module.
 
 The cache directory is ``$FLOW_CACHE_DIR`` or ``~/.cache/flow``.
 """
@@ -14,12 +15,15 @@ from __future__ import annotations
 
 import hashlib
 import importlib
+import inspect
 import os
+import re
 import sys
 import threading
 from pathlib import Path
 from types import ModuleType
 
+from flow import scheme
 from flow.expr import Expression
 from flow.io.atomic import atomic_write_text
 
@@ -30,7 +34,8 @@ import math
 
 from numba import njit
 
-from flow.kernels import sample_image
+from flow.kernels import TWO_PI, polygon_geometry, sample_image, solve_cyclic_tridiagonal
+from flow.scheme import ({constants})
 
 
 @njit(cache=True, error_model="numpy")
@@ -51,7 +56,22 @@ def shape_phi(k):
 @njit(cache=True, error_model="numpy")
 def shape_dphi(k):
     return {dphi}
+
+
+# The time loop, copied from flow/scheme.py.
+{loop}
 '''
+
+
+def _loop_source() -> str:
+    """The source of :data:`flow.scheme.LOOP_FUNCTIONS`, compiled with ``cache=True``."""
+    parts = []
+    for function in scheme.LOOP_FUNCTIONS:
+        text = inspect.getsource(function.py_func)
+        text = re.sub(r"^@njit\(.*\)$", '@njit(cache=True, error_model="numpy")', text,
+                      count=1, flags=re.M)
+        parts.append(text)
+    return "\n\n".join(parts)
 
 
 def cache_dir() -> Path:
@@ -64,7 +84,10 @@ def cache_dir() -> Path:
 
 
 def compile_functions(w: Expression, f: Expression, phi: Expression, dphi: Expression) -> ModuleType:
-    """Return a module with the compiled ``law_w, law_f, shape_phi, shape_dphi``.
+    """Return a module with the compiled ``law_w, law_f, shape_phi, shape_dphi`` and the loop.
+
+    The module also holds its own compiled copy of the time loop
+    (``compute_velocities``, ``adaptive_step``, ``semi_implicit_step``, ``advance``).
 
     Parameters
     ----------
@@ -76,7 +99,8 @@ def compile_functions(w: Expression, f: Expression, phi: Expression, dphi: Expre
         The shape function ``phi(k)`` and its derivative.
     """
     source = _TEMPLATE.format(w=w.to_source(), f=f.to_source(), phi=phi.to_source(),
-                              dphi=dphi.to_source())
+                              dphi=dphi.to_source(), constants=", ".join(scheme.CONSTANT_NAMES),
+                              loop=_loop_source())
     digest = hashlib.sha1(source.encode()).hexdigest()[:20]
     name = f"flow_kernel_{digest}"
     with _LOCK:

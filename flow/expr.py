@@ -536,6 +536,10 @@ class Expression:
         """The variables the (simplified) expression actually uses."""
         return frozenset(_names(self._tree, set()))
 
+    def functions(self) -> frozenset[str]:
+        """The internal functions (``parse_expression(functions=...)``) the expression calls."""
+        return frozenset(_externals(self._tree, set()))
+
     def is_constant(self) -> bool:
         """True if the expression folded to a single number.
 
@@ -754,8 +758,19 @@ class _Converter:
         if rule is None:
             rule = f"{type(node).__name__} is not allowed"
         if isinstance(node, ast.Attribute):
-            rule = f"attribute access '.{node.attr}' is not allowed"
+            self.refuse_attribute(node)
         raise self.error(rule)
+
+    def refuse_attribute(self, node: ast.Attribute) -> None:
+        """Refuse ``a.b``, naming an unknown name under it first (``__import__('os').system``)."""
+        root: ast.AST = node
+        while isinstance(root, (ast.Attribute, ast.Call, ast.Subscript)):
+            root = root.func if isinstance(root, ast.Call) else root.value
+        if isinstance(root, ast.Name) and not (
+                root.id in self.variables or root.id in _CONSTANTS or root.id in _ARITY
+                or root.id in self.functions):
+            raise self.unknown(root.id)
+        raise self.error(f"attribute access '.{node.attr}' is not allowed")
 
     def constant(self, node: ast.Constant) -> Node:
         value = node.value
@@ -789,7 +804,7 @@ class _Converter:
     def call(self, node: ast.Call) -> Node:
         if not isinstance(node.func, ast.Name):
             if isinstance(node.func, ast.Attribute):
-                raise self.error(f"attribute access '.{node.func.attr}' is not allowed")
+                self.refuse_attribute(node.func)
             raise self.error(f"only named functions can be called ({self.segment(node.func)!r})")
         name = node.func.id
         if node.keywords:

@@ -86,8 +86,9 @@ class NormalVelocity:
 
             samplers = {"image": channel(0), "gamma": channel(0), "gamma_x1": channel(1),
                         "gamma_x2": channel(2)}
-        w = self.w.evaluate(x1=x1, x2=x2, nu=nu, k=k, **samplers)
-        f = self.F.evaluate(x1=x1, x2=x2, nu=nu, **samplers)
+        w = self.w.evaluate(x1=x1, x2=x2, nu=nu, k=k,
+                            **{n: samplers[n] for n in self.w.functions()})
+        f = self.F.evaluate(x1=x1, x2=x2, nu=nu, **{n: samplers[n] for n in self.F.functions()})
         return w * k + f
 
 

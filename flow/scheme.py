@@ -4,6 +4,12 @@
 rule or a breakdown, without returning to Python: the normal velocity law and
 the shape function come in as compiled functions (see :mod:`flow.codegen`).
 
+The functions here are the one source of the time loop. :mod:`flow.codegen`
+copies them (see :data:`LOOP_FUNCTIONS`) into each generated kernel module,
+next to the law they run, and compiles them there with ``cache=True``: numba's
+on-disk cache cannot hold one function specialised for functions from other,
+generated modules (numba issue #2956), but it can hold a module's own.
+
 Work arrays live in one ``(NWORK, N)`` float64 array, rows named below.
 
 References
@@ -42,12 +48,24 @@ S_T, S_STEP, S_A_PREV, S_L_PREV, S_HAS_PREV, S_DT, S_INFO, S_LENGTH, S_AREA, S_O
 NSTATE = 10
 
 
+# Module constants the copied loop refers to (imported by the generated modules).
+CONSTANT_NAMES = (
+    "R", "TX", "TY", "NU", "NU_DUAL", "R_DUAL", "K", "K_DUAL", "BETA", "W_DUAL", "F_DUAL",
+    "ALPHA", "PHI", "DPHI", "F_TERM", "PSI", "LOWER", "DIAG", "UPPER", "RHS1", "RHS2", "OUT1",
+    "OUT2", "WORK_C", "WORK_Z", "PHI_DUAL", "BETA_DUAL", "NWORK", "TANGENTIAL_NONE",
+    "TANGENTIAL_ADJUSTED", "TANGENTIAL_CRYSTALLINE", "REACHED", "STOP_AREA", "STOP_STATIONARY",
+    "MAX_STEPS", "FAIL_NONFINITE", "FAIL_COLLAPSE", "FAIL_TURNING", "FAIL_STEP",
+    "FAIL_CURVATURE", "FAIL_SINGULAR", "S_T", "S_STEP", "S_A_PREV", "S_L_PREV", "S_HAS_PREV",
+    "S_DT", "S_INFO", "S_LENGTH", "S_AREA", "S_OMEGA", "NSTATE",
+)
+
+
 def make_work(n: int) -> np.ndarray:
     """Allocate the work array for a polygon of ``n`` vertices."""
     return np.zeros((NWORK, n))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(error_model="numpy")
 def compute_velocities(x, wk, law_w, law_f, shape_phi, shape_dphi, img, box,
                        tangential, kappa1, kappa2):
     """Geometry, normal and tangential velocities of the polygon ``x`` into ``wk``.
@@ -133,7 +151,7 @@ def compute_velocities(x, wk, law_w, law_f, shape_phi, shape_dphi, img, box,
     return length, area, turning, i_min, omega, info
 
 
-@njit(cache=True, error_model="numpy")
+@njit(error_model="numpy")
 def adaptive_step(wk, n, lam):
     """The time step (5.1): ``r_min / (4 (1 + lambda)) (w*_max / r_min + |alpha|_max / 2)^-1``."""
     r_min = wk[R, 0]
@@ -149,7 +167,7 @@ def adaptive_step(wk, n, lam):
     return r_min / (4.0 * (1.0 + lam)) / (w_max / r_min + 0.5 * a_max)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(error_model="numpy")
 def semi_implicit_step(x, x_new, wk, tau):
     """One step of Section 5 from the velocities in ``wk``; returns the smallest pivot.
 
@@ -171,9 +189,14 @@ def semi_implicit_step(x, x_new, wk, tau):
         wk[UPPER, i] = -tau * a_plus
         wk[DIAG, i] = 1.0 + tau * (a_minus + a_plus)
         fn = tau * wk[F_DUAL, i]
-        nud = wk[NU_DUAL, i]
-        wk[RHS1, i] = x[i, 0] - fn * math.sin(nud)
-        wk[RHS2, i] = x[i, 1] + fn * math.cos(nud)
+        if fn != 0.0:
+            nud = wk[NU_DUAL, i]
+            wk[RHS1, i] = x[i, 0] - fn * math.sin(nud)
+            wk[RHS2, i] = x[i, 1] + fn * math.cos(nud)
+        else:
+            # No forcing: spare the sine and cosine of nu* (a third of the step's trigonometry).
+            wk[RHS1, i] = x[i, 0]
+            wk[RHS2, i] = x[i, 1]
     pivot = solve_cyclic_tridiagonal(wk[LOWER], wk[DIAG], wk[UPPER], wk[RHS1], wk[RHS2],
                                      wk[OUT1], wk[OUT2], wk[WORK_C], wk[WORK_Z])
     for i in range(n):
@@ -182,7 +205,7 @@ def semi_implicit_step(x, x_new, wk, tau):
     return pivot
 
 
-@njit(cache=True, error_model="numpy")
+@njit(error_model="numpy")
 def advance(x, x_prev, wk, state, target, land_on_target, max_steps,
             dt_fixed, lam, tangential, kappa1, kappa2,
             law_w, law_f, shape_phi, shape_dphi, img, box,
@@ -326,3 +349,7 @@ def advance(x, x_prev, wk, state, target, land_on_target, max_steps,
     state[S_L_PREV] = l_prev
     state[S_HAS_PREV] = 1.0 if has_prev else 0.0
     return status
+
+
+# The loop, in call order; flow.codegen copies their source into each kernel module.
+LOOP_FUNCTIONS = (compute_velocities, adaptive_step, semi_implicit_step, advance)

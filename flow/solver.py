@@ -160,7 +160,7 @@ class _Compiled:
 
     def velocities(self, x: FloatArray):
         m = self.module
-        return scheme.compute_velocities(
+        return m.compute_velocities(
             x, self.wk, m.law_w, m.law_f, m.shape_phi, m.shape_dphi, self.img, self.box,
             self.tangential.mode, self.tangential.kappa1, self.tangential.kappa2)
 
@@ -345,7 +345,7 @@ def evolve(
         if poll_steps and poll_steps < budget:
             budget = poll_steps
             limit = "poll"
-        status_code = scheme.advance(
+        status_code = m.advance(
             x, x_prev, compiled.wk, state, target, land, max(budget, 0), dt_fixed, tc.lam,
             tangential.mode, tangential.kappa1, tangential.kappa2,
             m.law_w, m.law_f, m.shape_phi, m.shape_dphi, compiled.img, compiled.box,

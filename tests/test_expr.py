@@ -350,11 +350,12 @@ def test_evaluate_returns_non_finite_without_warning() -> None:
 
 
 REFUSALS = [
-    ("__import__('os').system('ls')", r"attribute access '\.system' is not allowed"),
+    ("__import__('os').system('ls')", r"unknown name '__import__'"),
+    ("(x1 + 1).real", r"attribute access '\.real' is not allowed"),
     ("__import__('os')", r"unknown name '__import__' \(allowed: x1, x2, nu, k, pi, e, abs"),
     ("().__class__", r"attribute access '\.__class__' is not allowed"),
     ("x1.real", r"attribute access '\.real' is not allowed"),
-    ("math.sin(k)", r"attribute access '\.sin' is not allowed"),
+    ("math.sin(k)", r"unknown name 'math'"),
     ("k[0]", r"subscripts are not allowed"),
     ("[x for x in y]", r"comprehensions are not allowed"),
     ("lambda: 1", r"lambdas are not allowed"),

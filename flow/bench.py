@@ -1,0 +1,265 @@
+"""Speed of the compiled time loop on the Table 6 problem, optionally against a C reference.
+
+The problem is the one of Table 6 (Section 6): ``beta = w(nu) k`` with
+``w(nu) = a^2 b^2 / (2T (a^2 sin^2 nu + b^2 cos^2 nu))``, ``a = 3``, ``b = 1``, ``T = 1``,
+the curvature adjusted tangential velocity with the smoothed shape
+``phi(k) = 1 - eps + eps sqrt(1 - eps + eps k^2)``, ``eps = 0.5``, ``kappa1 = kappa2 = 100``,
+the fixed step ``tau = 0.1 / N^2`` and the ellipse ``x_i = (3 cos 2 pi i/N, sin 2 pi i/N)``.
+
+:func:`run_benchmark` times :func:`flow.solver.evolve` on it; ``bench/step.c`` at the top of
+the repository is a plain C99 version of the same step (see ``bench/README.md``), and
+``--c`` compiles it with ``gcc -O3``, checks that it ends on the same polygon and reports
+both speeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from flow import exact, laws
+from flow.errors import FlowError
+from flow.laws import NormalVelocity
+from flow.solver import TimeControl, evolve
+from flow.tangential import Tangential, curvature_adjusted
+
+FloatArray = npt.NDArray[np.float64]
+
+SIZES = (64, 256, 1024, 4096)
+REFERENCE = Path(__file__).resolve().parents[1] / "bench" / "step.c"
+# The C final vertex must match flow's to this relative tolerance: the same step, to rounding.
+AGREEMENT = 1e-9
+# tau = 0.1 / N^2 and extinction at T = 1: 5 N^2 steps reach t = 0.5 (the curve at 0.7 scale).
+MAX_STEPS_PER_N2 = 5
+WORK_PER_SIZE = 2e7  # point-steps per timed run: about 1.5 s at 80 ns
+
+
+def table6_problem() -> tuple[NormalVelocity, Tangential]:
+    """The law and tangential velocity of the Table 6 benchmark (``a = 3, b = 1, T = 1``)."""
+    law = laws.anisotropic(exact.weighted_ellipse_weight(3.0, 1.0, 1.0))
+    tangential = curvature_adjusted("smoothed", kappa1=100.0, kappa2=100.0, epsilon=0.5)
+    return law, tangential
+
+
+def default_steps(n: int) -> int:
+    """Steps timed at size ``n``: ``max(200, 2e7 / N)``, capped at ``5 N^2`` (``t = 0.5 T``)."""
+    return max(200, min(int(WORK_PER_SIZE / n), MAX_STEPS_PER_N2 * n * n))
+
+
+def _evolve(n: int, steps: int, law: NormalVelocity, tangential: Tangential):
+    x0 = exact.ellipse(n, 3.0, 1.0)
+    started = time.perf_counter()
+    result = evolve(x0, law, tangential, TimeControl(step=0.1 / n**2, max_steps=steps),
+                    check_intersections=False)
+    seconds = time.perf_counter() - started
+    if result.reason != "max-steps" or result.steps != steps:
+        raise FlowError(f"benchmark N = {n}, {steps} steps: {result.message}; "
+                        f"use fewer steps (at most about {9 * n * n} before extinction)")
+    return seconds, result.final.x
+
+
+def run_flow(n: int, steps: int, repeat: int = 3) -> tuple[float, FloatArray]:
+    """Best time of ``steps`` steps of flow's time loop at size ``n``, and the final polygon.
+
+    The time of a zero-step :func:`~flow.solver.evolve` (input checks, snapshots) is
+    subtracted, so what remains is exactly ``steps`` steps of the compiled loop.
+    """
+    law, tangential = table6_problem()
+    best = math.inf
+    overhead = math.inf
+    x = None
+    for _ in range(max(repeat, 1)):
+        seconds, x = _evolve(n, steps, law, tangential)
+        best = min(best, seconds)
+        overhead = min(overhead, _evolve(n, 0, law, tangential)[0])
+    return max(best - overhead, 0.0), x
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) the time loop for the benchmark problem."""
+    law, tangential = table6_problem()
+    _evolve(16, 2, law, tangential)
+
+
+def compile_reference(directory: Path, source: Path = REFERENCE) -> Path:
+    """Compile ``bench/step.c`` with ``gcc -std=c99 -O3`` into ``directory``; return the program.
+
+    Raises
+    ------
+    FlowError
+        When gcc is not on the PATH, the source is missing, or it does not compile.
+    """
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        raise FlowError("gcc not found on the PATH: cannot build the C reference bench/step.c")
+    if not source.is_file():
+        raise FlowError(f"the C reference {source} is missing: it lives in the bench/ directory "
+                        f"of the source repository, which an installed package does not include")
+    program = Path(directory) / "step"
+    done = subprocess.run([gcc, "-std=c99", "-O3", "-o", str(program), str(source), "-lm"],
+                          capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise FlowError(f"gcc could not compile {source}:\n{done.stderr.strip()}")
+    return program
+
+
+def run_reference(program: Path, n: int, steps: int, repeat: int = 3) -> tuple[float, FloatArray]:
+    """Best time of the C reference over ``repeat`` runs, and its final first vertex."""
+    best = math.inf
+    x0 = None
+    for _ in range(max(repeat, 1)):
+        done = subprocess.run([str(program), str(n), str(steps)], capture_output=True,
+                              text=True, check=False)
+        if done.returncode != 0:
+            raise FlowError(f"the C reference failed for N = {n}, {steps} steps: "
+                            f"{done.stderr.strip()}")
+        row = json.loads(done.stdout)
+        best = min(best, float(row["seconds"]))
+        x0 = np.asarray(row["x0"], dtype=float)
+    return best, x0
+
+
+def check_agreement(n: int, steps: int, x_flow: FloatArray, x_c: FloatArray) -> float:
+    """Relative difference of the first vertex; raises FlowError above :data:`AGREEMENT`."""
+    difference = float(np.linalg.norm(x_c - x_flow) / np.linalg.norm(x_flow))
+    if not difference <= AGREEMENT:
+        raise FlowError(f"N = {n}, {steps} steps: the C reference ends at {x_c.tolist()}, flow at "
+                        f"{x_flow.tolist()} (relative difference {difference:.3g} > {AGREEMENT:g}): "
+                        f"bench/step.c no longer computes the same step as flow/scheme.py")
+    return difference
+
+
+def run_benchmark(sizes=SIZES, steps: int | None = None, repeat: int = 3, c: bool = False,
+                  notify=None) -> list[dict]:
+    """Time flow's scheme on the Table 6 problem at each size (and the C reference with ``c``).
+
+    Parameters
+    ----------
+    sizes : sequence of int
+        Numbers of points ``N``.
+    steps : int or None
+        Steps per timed run; ``None`` for :func:`default_steps` of each ``N``.
+    repeat : int
+        Timed runs per size; the best is reported.
+    c : bool
+        Also build and time ``bench/step.c``; its final first vertex must agree with flow's
+        to :data:`AGREEMENT`, which shows it is the same step.
+    notify : callable or None
+        Receives a line of text when the C comparison cannot be made (no gcc, no source);
+        without it that is an error.
+
+    Returns
+    -------
+    list of dict
+        ``N, steps, seconds, ns_per_point_step, us_per_step`` per size, and with ``c`` also
+        ``c_seconds, c_ns_per_point_step, ratio`` (flow time / C time).
+    """
+    warm_up()
+    with tempfile.TemporaryDirectory(prefix="flow-bench-") as directory:
+        program = None
+        if c:
+            try:
+                program = compile_reference(Path(directory))
+            except FlowError as error:
+                if notify is None:
+                    raise
+                notify(f"{error}; the C comparison is skipped")
+        rows = []
+        for n in sizes:
+            n = int(n)
+            count = default_steps(n) if steps is None else int(steps)
+            seconds, x = run_flow(n, count, repeat)
+            row = {"N": n, "steps": count, "seconds": seconds,
+                   "ns_per_point_step": seconds * 1e9 / (n * count),
+                   "us_per_step": seconds * 1e6 / count}
+            if program is not None:
+                c_seconds, c_x0 = run_reference(program, n, count, repeat)
+                check_agreement(n, count, x[0], c_x0)
+                row["c_seconds"] = c_seconds
+                row["c_ns_per_point_step"] = c_seconds * 1e9 / (n * count)
+                row["ratio"] = seconds / c_seconds if c_seconds > 0.0 else math.inf
+            rows.append(row)
+    return rows
+
+
+def _sizes(text: str) -> tuple[int, ...]:
+    try:
+        sizes = tuple(int(part) for part in text.split(",") if part.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--sizes {text!r}: expected integers like 64,256,1024") from None
+    if not sizes or min(sizes) < 3:
+        raise argparse.ArgumentTypeError(f"--sizes {text!r}: every N must be >= 3")
+    return sizes
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be >= 1")
+    return value
+
+
+def _table(rows: list[dict]) -> str:
+    with_c = any("c_ns_per_point_step" in row for row in rows)
+    header = f"{'N':>6} {'steps':>8} {'us/step':>10} {'ns/point/step':>14}"
+    if with_c:
+        header += f" {'C ns/point/step':>16} {'flow/C':>7}"
+    lines = [header]
+    for row in rows:
+        line = (f"{row['N']:>6} {row['steps']:>8} {row['us_per_step']:>10.2f} "
+                f"{row['ns_per_point_step']:>14.1f}")
+        if "c_ns_per_point_step" in row:
+            line += f" {row['c_ns_per_point_step']:>16.1f} {row['ratio']:>7.2f}"
+        lines.append(line)
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``flow bench``: time the scheme on the Table 6 problem; ``--c`` compares with C."""
+    parser = argparse.ArgumentParser(
+        prog="flow bench",
+        description="Time flow's Section 5 scheme on the Table 6 problem (tau = 0.1/N^2).")
+    parser.add_argument("--sizes", type=_sizes, default=SIZES, metavar="N,N,...",
+                        help="numbers of points (default: 64,256,1024,4096)")
+    parser.add_argument("--steps", type=_positive, default=None,
+                        help="steps per timed run (default: max(200, 2e7/N), at most 5 N^2)")
+    parser.add_argument("--repeat", type=_positive, default=3,
+                        help="timed runs per size, the best is reported (default: 3)")
+    parser.add_argument("--json", action="store_true",
+                        help="print one JSON list on stdout and nothing else")
+    parser.add_argument("--c", action="store_true",
+                        help="also build bench/step.c with gcc -O3, check it ends on the same "
+                             "polygon and time it")
+    args = parser.parse_args(argv)
+
+    def notify(text: str) -> None:
+        print(f"flow bench: {text}", file=sys.stderr)
+
+    try:
+        rows = run_benchmark(args.sizes, args.steps, args.repeat, c=args.c, notify=notify)
+    except FlowError as error:
+        print(f"flow bench: {error}", file=sys.stderr)
+        return 1
+    if args.json:
+        keys = ("N", "steps", "seconds", "ns_per_point_step", "c_ns_per_point_step", "ratio")
+        print(json.dumps([{key: row[key] for key in keys if key in row} for row in rows]))
+    else:
+        print(_table(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
