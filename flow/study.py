@@ -1,0 +1,1044 @@
+"""``flow study STUDY_DIR``: parameter sweeps of a case on Dask, gathered into tables.
+
+A study directory holds ``study.yaml``::
+
+    name: Tables 2-5                  # optional title
+    case: case.yaml                   # the base case (file or case directory), relative path
+    set: {time.end: 1.5}              # optional: overrides applied to every run
+    sweep:                            # dotted case keys -> lists; every combination is a run
+      curve.points: [16, 32, 64, 128, 256]
+      tangential.epsilon: [0, 0.1, 0.5, 0.9]
+    variants:                         # optional: named override sets, one more sweep axis
+      column: phi                     # its column in results.csv (default: variant)
+      values:
+        uniform: {tangential.shape: smoothed, tangential.epsilon: 0}
+        k^(2/3): {tangential.shape: power, tangential.p: 0.6666666666666666}
+    measures:                         # what each run computes while it runs (flow.measures)
+      errors: {exact: affine-ellipse, t_M: 1.5, M: 200}    # E_p*_q*
+      eoc: {over: curve.points}                            # EOC_p*_q* between N/2 and N
+      discrepancy: {exact: weighted-ellipse, T: 1, M: 200} # DL_q*, DA_q*
+      defects: {}                                          # DL, DA of the initial polygon
+    table:                            # the tables of table.md
+      - title: Table 2 (eps = 0)
+        layout: eoc                   # N x p rows, E/EOC columns as in Tables 2-5
+        where: {tangential.epsilon: 0}
+        published: {16: [[0.538022, null, ...], ...], ...}   # the paper's rows, if visible
+      - title: Table 6
+        layout: grid                  # rows x columns, each a study column or 'measure'
+        rows: phi
+        columns: measure
+        measures: [DL_q1, DL_q2, DL_qinf, DA_q1, DA_q2, DA_qinf]
+
+Everything is checked (:func:`load_study`) before any run starts; a problem is a
+:class:`~flow.errors.CaseError` naming ``study.yaml``, the key path, the value and the rule.
+A combination that makes the case itself invalid (``curve.points: 2``) is not a study error:
+that run fails, with the case's message, and the others go on.
+
+Every combination runs as its own :func:`flow.runner.run_case` (``write=False``) in one Dask
+task: on a :class:`distributed.LocalCluster` with one single-threaded worker process per core
+(``--workers N``), or on an existing cluster (``--scheduler ADDRESS``); the same code path, a
+:class:`distributed.Client` either way. The workers must see the study's files under the same
+paths (they receive the case document, but images and point files are read by the worker).
+
+Output, in ``STUDY_DIR/output/``, rewritten atomically after every completed run:
+
+* ``results.csv`` -- tidy: one row per run and measure; one column per swept parameter (named
+  by its key, and the variant column), then ``measure`` and ``value``. Only finished runs have
+  rows; the ``EOC_*`` rows are derived from two runs (N/2 and N) and recomputed every time.
+* ``runs.csv`` -- one row per run: the parameter columns, ``status`` (``finished`` or
+  ``failed``), ``message``, ``steps``, ``wall_time`` (seconds, of the run itself).
+* ``table.md`` -- the tables as laid out in the paper, the published value in parentheses
+  beside each computed one where the paper's table is visible, failed runs with their message.
+* ``study.json`` -- the resolved study and a fingerprint of what the results depend on.
+
+Rerunning a study skips the runs already finished in ``runs.csv`` (``--force`` reruns all);
+failed runs are retried. The fingerprint covers the base case, ``set``, ``variants`` and
+``measures``: if one of them changed, the old results are refused (``--force`` discards
+them), while adding sweep values just adds runs.
+
+Exit codes: 0 every run finished, 2 bad study file or arguments (CaseError), 3 some runs
+failed (the others are complete), 130 stopped (``should_stop``): pending runs are cancelled,
+completed ones are kept and a rerun resumes. With ``--scheduler`` a run already executing on
+an external worker cannot be interrupted; it finishes there and its result is discarded.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import csv
+import difflib
+import hashlib
+import io
+import itertools
+import json
+import math
+import os
+import time as _time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from flow import exact, measures
+from flow.case import SCHEMA, apply_overrides, build_case, case_file, read_document
+from flow.errors import CaseError, FlowError
+from flow.io.atomic import atomic_write_text
+
+STUDY_FILE = "study.yaml"
+OUTPUT = "output"
+TOP_KEYS = ("name", "description", "case", "set", "sweep", "variants", "measures", "table")
+MEASURE_KEYS = {
+    "errors": {"exact": "affine-ellipse", "t_M": None, "M": 200},
+    "eoc": {"over": "curve.points"},
+    "discrepancy": {"exact": "weighted-ellipse", "T": 1.0, "M": 200},
+    "defects": {},
+}
+TABLE_KEYS = ("title", "layout", "where", "rows", "columns", "measures", "labels", "published",
+              "source", "format")
+LAYOUTS = ("eoc", "grid")
+RUN_COLUMNS = ("status", "message", "steps", "wall_time")
+EXIT_OK, EXIT_BAD, EXIT_FAILED, EXIT_STOPPED = 0, 2, 3, 130
+# Relative agreement with a published table that counts as reproduced (printed in table.md).
+AGREEMENT = 1e-4
+
+
+# --------------------------------------------------------------------------------------------
+# The study file
+
+
+@dataclass(frozen=True)
+class Run:
+    """One combination of the sweep.
+
+    Attributes
+    ----------
+    values : tuple
+        The value of each study column (the variant column holds the variant's name).
+    overrides : dict
+        Dotted case keys -> values for this run (``set``, the sweep, the variant).
+    """
+
+    values: tuple
+    overrides: dict
+
+    @property
+    def key(self) -> tuple[str, ...]:
+        """The values as written in the CSV files: identifies the run across reruns."""
+        return tuple(format_cell(v) for v in self.values)
+
+
+@dataclass(frozen=True)
+class Table:
+    """One table of ``table.md`` (see the module docstring)."""
+
+    title: str
+    layout: str
+    where: dict
+    rows: str
+    columns: str
+    measures: tuple[str, ...]
+    labels: dict
+    published: Any
+    source: str
+    format: str | None
+
+
+@dataclass(frozen=True)
+class Study:
+    """A validated study.
+
+    Attributes
+    ----------
+    file : Path
+        ``study.yaml``.
+    case_file : Path
+        The base case file.
+    document : dict
+        The base case document with ``set`` applied (sent to the workers).
+    columns : tuple of str
+        The study columns: the swept keys in file order, then the variant column.
+    runs : tuple of Run
+    measures : dict
+        ``name -> options`` with defaults filled in.
+    tables : tuple of Table
+    fingerprint : str
+    """
+
+    file: Path
+    case_file: Path
+    document: dict
+    columns: tuple[str, ...]
+    axes: dict
+    runs: tuple[Run, ...]
+    measures: dict
+    tables: tuple[Table, ...]
+    fingerprint: str
+    name: str
+    resolved: dict = field(default_factory=dict)
+
+    @property
+    def directory(self) -> Path:
+        return self.file.parent
+
+    @property
+    def output_dir(self) -> Path:
+        return self.directory / OUTPUT
+
+    def measure_names(self) -> tuple[str, ...]:
+        """Names of the measures every finished run reports, then the derived EOC names."""
+        names: list[str] = []
+        if "errors" in self.measures:
+            names += measures.ERROR_NAMES
+        if "discrepancy" in self.measures:
+            names += measures.DISCREPANCY_NAMES
+        if "defects" in self.measures:
+            names += measures.DEFECT_NAMES
+        if "eoc" in self.measures:
+            names += measures.EOC_NAMES
+        return tuple(names)
+
+
+def format_cell(value: Any) -> str:
+    """A parameter value as written to the CSV files (``0.0`` and ``0`` are the same)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return str(int(value)) if value.is_integer() else repr(value)
+    return str(value)
+
+
+class _Checker:
+    """Raises CaseError naming the study file and the key path."""
+
+    def __init__(self, where: str) -> None:
+        self.where = where
+
+    def error(self, key: str, value: Any, rule: str) -> CaseError:
+        return CaseError(self.where, key, value, rule)
+
+    def unknown(self, prefix: str, name: Any, known: Sequence[str]) -> CaseError:
+        close = difflib.get_close_matches(str(name), list(known), n=1, cutoff=0.6)
+        hint = f" (did you mean {close[0]!r}?)" if close else f" (known: {', '.join(known)})"
+        path = f"{prefix}.{name}" if prefix else str(name)
+        return CaseError(self.where, "", ..., f"unknown key {path!r}{hint}")
+
+    def mapping(self, key: str, value: Any, known: Sequence[str] | None = None) -> dict:
+        if value is None:
+            value = {}
+        if not isinstance(value, dict):
+            raise self.error(key, value, "must be a mapping")
+        if known is not None:
+            for name in value:
+                if name not in known:
+                    raise self.unknown(key, name, known)
+        return value
+
+    def case_key(self, key: str, name: Any) -> str:
+        """A dotted case key (``section.key``) known to the case schema."""
+        if not isinstance(name, str) or "." not in name:
+            known = [f"{s}.{k}" for s in SCHEMA for k in SCHEMA[s]]
+            close = difflib.get_close_matches(str(name), known, n=1, cutoff=0.6)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise self.error(key, name, f"must be a dotted case key like curve.points{hint}")
+        section, _, rest = name.partition(".")
+        if section not in SCHEMA:
+            raise self.unknown(key, section, list(SCHEMA))
+        if rest not in SCHEMA[section]:
+            raise self.unknown(f"{key}.{section}", rest, list(SCHEMA[section]))
+        return name
+
+    def scalar(self, key: str, value: Any) -> Any:
+        if isinstance(value, (dict, list)) or value is None:
+            raise self.error(key, value, "must be a number or a string")
+        return value
+
+    def number(self, key: str, value: Any, *, positive: bool = True) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error(key, value, "must be a number")
+        number = float(value)
+        if not math.isfinite(number) or (positive and not number > 0):
+            raise self.error(key, value, "must be a finite number > 0")
+        return number
+
+    def integer(self, key: str, value: Any) -> int:
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise self.error(key, value, "must be an integer >= 1")
+        return int(value)
+
+
+def _display(path: Path) -> str:
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
+def study_file(path: str | Path) -> Path:
+    """The ``study.yaml`` of a study directory (or the file itself)."""
+    path = Path(path)
+    return path / STUDY_FILE if path.is_dir() else path
+
+
+def load_study(path: str | Path) -> Study:
+    """Read and validate a study directory (or its ``study.yaml``); nothing runs.
+
+    Raises
+    ------
+    CaseError
+        The file, the key path, the value and the rule of the first problem found; the base
+        case is loaded (with ``set``) and its problems are reported the same way.
+    """
+    file = study_file(path)
+    where = _display(file)
+    check = _Checker(where)
+    doc = read_document(file, where)
+    doc = check.mapping("", doc, TOP_KEYS)
+    if "case" not in doc:
+        raise check.error("case", ..., "is required: the base case file or directory, "
+                          "relative to the study directory")
+    if not isinstance(doc["case"], str) or not doc["case"]:
+        raise check.error("case", doc["case"], "must be a path (string)")
+    base = case_file(file.parent / doc["case"])
+    if not base.exists():
+        raise check.error("case", doc["case"], f"file not found ({_display(base)})")
+    fixed = check.mapping("set", doc.get("set"))
+    for name, value in fixed.items():
+        check.case_key("set", name)
+    sweep = check.mapping("sweep", doc.get("sweep"))
+    axes: dict[str, list] = {}
+    for name, values in sweep.items():
+        check.case_key("sweep", name)
+        if name in fixed:
+            raise check.error(f"sweep.{name}", values, "is also in set: give it in one place")
+        if not isinstance(values, list) or not values:
+            raise check.error(f"sweep.{name}", values, "must be a non-empty list of values")
+        for i, value in enumerate(values):
+            check.scalar(f"sweep.{name}[{i}]", value)
+        cells = [format_cell(v) for v in values]
+        if len(set(cells)) != len(cells):
+            raise check.error(f"sweep.{name}", values, "must not repeat a value")
+        axes[name] = list(values)
+    variants, variant_column = _variants(check, doc.get("variants"), fixed, axes)
+    if variant_column is not None:
+        axes[variant_column] = list(variants)
+    if not axes:
+        raise check.error("sweep", ..., "is required: at least one key with a list of values "
+                          "(or variants)")
+    case_where = _display(base)
+    document = read_document(base, case_where)
+    if not isinstance(document, dict):
+        raise CaseError(case_where, "", document, "must be a mapping of sections")
+    document = apply_overrides(document, fixed, where=where)
+    # The base case must be valid on its own: its problems are the study's, not one run's.
+    case = build_case(copy.deepcopy(document), base, case_where)
+    chosen = _measures(check, doc.get("measures"), axes, case.resolved)
+    columns = tuple(axes)
+    runs = []
+    for combo in itertools.product(*axes.values()):
+        overrides: dict[str, Any] = {}
+        for name, value in zip(columns, combo):
+            if name == variant_column:
+                overrides.update(variants[value])
+            else:
+                overrides[name] = value
+        runs.append(Run(values=tuple(combo), overrides=overrides))
+    study_name = doc.get("name") if isinstance(doc.get("name"), str) else file.parent.name
+    tables = _tables(check, doc.get("table"), axes, chosen, variant_column)
+    fingerprint = hashlib.sha256(json.dumps(
+        {"case": case.resolved, "variants": variants, "measures": chosen},
+        sort_keys=True, default=str).encode()).hexdigest()[:16]
+    resolved = {"name": study_name, "case": str(doc["case"]), "set": fixed, "sweep": sweep,
+                "variants": {"column": variant_column, "values": variants} if variants else {},
+                "measures": chosen, "case_resolved": case.resolved}
+    return Study(file=file, case_file=base, document=document, columns=columns, axes=axes,
+                 runs=tuple(runs), measures=chosen, tables=tuple(tables),
+                 fingerprint=fingerprint, name=study_name, resolved=resolved)
+
+
+def _variants(check: _Checker, value: Any, fixed: dict, axes: dict) -> tuple[dict, str | None]:
+    if value is None:
+        return {}, None
+    spec = check.mapping("variants", value, ("column", "values"))
+    column = spec.get("column", "variant")
+    if not isinstance(column, str) or not column:
+        raise check.error("variants.column", column, "must be a column name")
+    if column in axes or column in ("measure", "value", *RUN_COLUMNS):
+        raise check.error("variants.column", column, "is already a column of results.csv")
+    values = check.mapping("variants.values", spec.get("values"))
+    if not values:
+        raise check.error("variants.values", ..., "must name at least one variant")
+    out: dict[str, dict] = {}
+    for name, overrides in values.items():
+        key = f"variants.values.{name}"
+        if not isinstance(name, str):
+            raise check.error(key, name, "a variant name must be a string")
+        overrides = check.mapping(key, overrides)
+        for case_key in overrides:
+            check.case_key(key, case_key)
+            if case_key in fixed or case_key in axes:
+                raise check.error(f"{key}.{case_key}", overrides[case_key],
+                                  "is also in set or sweep: give it in one place")
+            check.scalar(f"{key}.{case_key}", overrides[case_key])
+        out[name] = dict(overrides)
+    return out, column
+
+
+def _measures(check: _Checker, value: Any, axes: dict, case: dict) -> dict:
+    spec = check.mapping("measures", value, tuple(MEASURE_KEYS))
+    if not spec:
+        raise check.error("measures", ..., f"must name at least one of {', '.join(MEASURE_KEYS)}")
+    out: dict[str, dict] = {}
+    for name, options in spec.items():
+        options = check.mapping(f"measures.{name}", options, tuple(MEASURE_KEYS[name]))
+        full = {**MEASURE_KEYS[name], **options}
+        key = f"measures.{name}"
+        if "exact" in full and full["exact"] not in measures.EXACT_SOLUTIONS:
+            raise check.error(f"{key}.exact", full["exact"],
+                              f"must be one of {', '.join(measures.EXACT_SOLUTIONS)}")
+        if "M" in full:
+            full["M"] = check.integer(f"{key}.M", full["M"])
+        if name == "errors":
+            if full["t_M"] is None:
+                raise check.error(f"{key}.t_M", ..., "is required: samples at t_j = t_M j / M")
+            full["t_M"] = check.number(f"{key}.t_M", full["t_M"])
+        if name == "discrepancy":
+            full["T"] = check.number(f"{key}.T", full["T"])
+        if name == "eoc":
+            if "errors" not in spec:
+                raise check.error(key, options, "needs measures.errors (EOC compares errors)")
+            if full["over"] not in axes:
+                raise check.error(f"{key}.over", full["over"],
+                                  f"must be a swept key (one of {', '.join(axes)})")
+        if name in ("errors", "discrepancy") and case["curve"]["type"] != "ellipse":
+            raise CaseError(check.where, key, ..., f"compares with an exact ellipse, but the "
+                            f"base case has curve.type {case['curve']['type']}")
+        if name == "defects" and case["curve"]["type"] not in ("ellipse", "circle"):
+            raise CaseError(check.where, key, ..., "needs curve.type ellipse or circle (the "
+                            "exact length and area)")
+        out[name] = full
+    return out
+
+
+def _tables(check: _Checker, value: Any, axes: dict, chosen: dict,
+            variant_column: str | None) -> list[Table]:
+    if value is None:
+        return []
+    if not isinstance(value, list):
+        raise check.error("table", value, "must be a list of tables")
+    names = set()
+    if "errors" in chosen:
+        names |= set(measures.ERROR_NAMES)
+    if "eoc" in chosen:
+        names |= set(measures.EOC_NAMES)
+    if "discrepancy" in chosen:
+        names |= set(measures.DISCREPANCY_NAMES)
+    if "defects" in chosen:
+        names |= set(measures.DEFECT_NAMES)
+    cells = {name: {format_cell(v) for v in values} for name, values in axes.items()}
+    tables = []
+    for i, spec in enumerate(value):
+        key = f"table[{i}]"
+        spec = check.mapping(key, spec, TABLE_KEYS)
+        layout = spec.get("layout", "grid")
+        if layout not in LAYOUTS:
+            raise check.error(f"{key}.layout", layout, f"must be one of {', '.join(LAYOUTS)}")
+        where = check.mapping(f"{key}.where", spec.get("where"))
+        for name, v in where.items():
+            if name not in axes:
+                raise check.unknown(f"{key}.where", name, list(axes))
+            if format_cell(v) not in cells[name]:
+                raise check.error(f"{key}.where.{name}", v,
+                                  f"is not a swept value ({', '.join(sorted(cells[name]))})")
+        if layout == "eoc":
+            if "eoc" not in chosen:
+                raise check.error(f"{key}.layout", layout, "needs measures.eoc")
+            rows, columns = chosen["eoc"]["over"], "measure"
+            table_measures = measures.ERROR_NAMES + measures.EOC_NAMES
+        else:
+            rows = spec.get("rows", "measure")
+            columns = spec.get("columns", "measure")
+            for part, name in (("rows", rows), ("columns", columns)):
+                if name != "measure" and name not in axes:
+                    raise check.error(f"{key}.{part}", name,
+                                      f"must be 'measure' or a study column ({', '.join(axes)})")
+            if (rows == "measure") == (columns == "measure"):
+                raise check.error(f"{key}.rows", rows, "exactly one of rows and columns must be "
+                                  "'measure'")
+            table_measures = spec.get("measures")
+            if table_measures is None:
+                table_measures = sorted(names)
+            if not isinstance(table_measures, list) or not table_measures:
+                raise check.error(f"{key}.measures", table_measures, "must be a list of names")
+            for name in table_measures:
+                if name not in names:
+                    close = difflib.get_close_matches(str(name), sorted(names), n=1)
+                    hint = f" (did you mean {close[0]!r}?)" if close else ""
+                    raise check.error(f"{key}.measures", name,
+                                      f"is not a measure of this study{hint}")
+        free = [c for c in axes if c not in where and c not in (rows, columns)
+                and len(axes[c]) > 1]
+        if free:
+            raise check.error(f"{key}.where", where, f"must fix {', '.join(free)} (more than "
+                              f"one value is swept and the table shows neither)")
+        labels = check.mapping(f"{key}.labels", spec.get("labels"))
+        published = spec.get("published")
+        if published is not None:
+            published = _published(check, f"{key}.published", published, layout)
+        fmt = spec.get("format")
+        if fmt is not None:
+            try:
+                format(1.0, fmt)
+            except (ValueError, TypeError):
+                raise check.error(f"{key}.format", fmt, "must be a Python format spec like "
+                                  "'.7f'") from None
+        title = spec.get("title", f"Table {i + 1}")
+        tables.append(Table(title=str(title), layout=layout, where=dict(where), rows=rows,
+                            columns=columns, measures=tuple(table_measures),
+                            labels={format_cell(k): str(v) for k, v in labels.items()},
+                            published=published, source=str(spec.get("source", "")),
+                            format=fmt))
+    return tables
+
+
+def _published(check: _Checker, key: str, value: Any, layout: str) -> dict:
+    """``eoc``: N -> three rows (p = 1, 2, inf) of six numbers (E, EOC for q = 1, 2, inf);
+    ``grid``: row label -> a list of numbers, one per column (null where not published)."""
+    value = check.mapping(key, value)
+    out: dict[str, Any] = {}
+    for row, entries in value.items():
+        where = f"{key}.{row}"
+        if layout == "eoc":
+            if isinstance(row, bool) or not isinstance(row, int):
+                raise check.error(where, row, "must be keyed by N (an integer)")
+            if not (isinstance(entries, list) and len(entries) == 3
+                    and all(isinstance(r, list) and len(r) == 6 for r in entries)):
+                raise check.error(where, entries, "must be three rows (p = 1, 2, inf) of six "
+                                  "values: E, EOC for q = 1, 2, inf")
+            flat = [v for r in entries for v in r]
+        else:
+            if not isinstance(entries, list):
+                raise check.error(where, entries, "must be a list of values, one per column")
+            flat = entries
+        for v in flat:
+            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
+                raise check.error(where, v, "published values must be numbers or null")
+        out[format_cell(row)] = entries
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# One run (a Dask task)
+
+
+def build_measures(options: Mapping[str, dict], case: dict) -> list:
+    """The measure objects of one run, from the study's options and the run's resolved case."""
+    curve = case["curve"]
+    if curve["type"] == "circle":
+        a = b = float(curve["radius"])
+    else:
+        a, b = float(curve.get("a", 1.0)), float(curve.get("b", 1.0))
+    center = curve.get("center", [0.0, 0.0])
+    out = []
+    for name, spec in options.items():
+        if name == "errors":
+            scale = measures.exact_scale(spec["exact"], a, b)
+            out.append(measures.ErrorMeasure(scale, a, b,
+                                             measures.sample_times(spec["t_M"], spec["M"]),
+                                             center))
+        elif name == "discrepancy":
+            scale = measures.exact_scale(spec["exact"], a, b, spec["T"])
+            out.append(measures.DiscrepancyMeasure(
+                scale, exact.ellipse_length(a, b), exact.ellipse_area(a, b),
+                measures.sample_times(spec["T"], spec["M"])))
+        elif name == "defects":
+            out.append(measures.DefectMeasure(exact.ellipse_length(a, b),
+                                              exact.ellipse_area(a, b)))
+    return out
+
+
+def execute_run(document: dict, file: str, where: str, overrides: dict,
+                options: dict) -> dict:
+    """Run one combination; the Dask task. Returns a plain dict (status, message, measures).
+
+    A bad parameter (:class:`CaseError`) or a numerical breakdown is a ``failed`` run, as is a
+    run that ends before its last sample time; other exceptions propagate to the client.
+    """
+    from flow.runner import run_case
+
+    wall0 = _time.perf_counter()
+    out = {"status": "failed", "message": "", "steps": 0, "wall_time": 0.0, "measures": {}}
+    try:
+        case = build_case(apply_overrides(document, overrides, where=where), Path(file), where)
+        taken = build_measures(options, case.resolved)
+        result = run_case(file, case=case, write=False, measures=taken)
+    except FlowError as err:
+        out.update(message=str(err), wall_time=_time.perf_counter() - wall0)
+        return out
+    out.update(steps=result.steps, wall_time=_time.perf_counter() - wall0)
+    if result.status != "finished":
+        out["message"] = result.message
+        return out
+    for m in taken:
+        wanted = max(len(m.sample_times), 1)
+        if m.reached < wanted:
+            out["message"] = (f"{type(m).__name__} saw {m.reached} of {wanted} samples: "
+                              f"the run ended first ({result.message})")
+            return out
+    out.update(status="finished", message=result.message, measures=result.measures)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Output files
+
+
+@dataclass
+class Record:
+    """What is known about one run."""
+
+    run: Run
+    status: str = "pending"
+    message: str = ""
+    steps: int = 0
+    wall_time: float = 0.0
+    measures: dict = field(default_factory=dict)
+    skipped: bool = False
+
+
+def _csv(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows(rows)
+    return buffer.getvalue()
+
+
+def derived_eoc(study: Study, records: Sequence[Record]) -> dict[tuple, dict[str, float]]:
+    """``EOC_*`` of every finished run whose N/2 run (all else equal) finished too."""
+    if "eoc" not in study.measures:
+        return {}
+    over = study.columns.index(study.measures["eoc"]["over"])
+    groups: dict[tuple, dict[int, Record]] = {}
+    for r in records:
+        if r.status != "finished":
+            continue
+        n = r.run.values[over]
+        if isinstance(n, bool) or not isinstance(n, int):
+            continue
+        rest = r.run.key[:over] + r.run.key[over + 1:]
+        groups.setdefault(rest, {})[n] = r
+    out = {}
+    for group in groups.values():
+        values = measures.eoc_values({n: r.measures for n, r in group.items()})
+        for n, eocs in values.items():
+            out[group[n].run.key] = eocs
+    return out
+
+
+def write_outputs(study: Study, records: Sequence[Record]) -> None:
+    """Rewrite ``results.csv``, ``runs.csv`` and ``table.md`` atomically."""
+    out = study.output_dir
+    out.mkdir(parents=True, exist_ok=True)
+    eocs = derived_eoc(study, records)
+    result_rows = []
+    run_rows = []
+    for r in records:
+        if r.status == "pending":
+            continue
+        run_rows.append([*r.run.key, r.status, r.message, r.steps, f"{r.wall_time:.3f}"])
+        if r.status != "finished":
+            continue
+        values = {**r.measures, **eocs.get(r.run.key, {})}
+        for name in study.measure_names():
+            if name in values:
+                result_rows.append([*r.run.key, name, repr(float(values[name]))])
+    atomic_write_text(out / "results.csv", _csv([*study.columns, "measure", "value"],
+                                                 result_rows))
+    atomic_write_text(out / "runs.csv", _csv([*study.columns, *RUN_COLUMNS], run_rows))
+    atomic_write_text(out / "table.md", render_tables(study, records, eocs))
+
+
+def read_previous(study: Study) -> dict[tuple, Record]:
+    """Finished runs of an earlier invocation (``runs.csv`` + ``results.csv``), by run key."""
+    out = study.output_dir
+    where = _display(study.file)
+    runs_file, results_file, meta = out / "runs.csv", out / "results.csv", out / "study.json"
+    if not runs_file.exists():
+        return {}
+    if meta.exists():
+        try:
+            previous = json.loads(meta.read_text(encoding="utf-8")).get("fingerprint")
+        except (OSError, ValueError):
+            previous = None
+        if previous is not None and previous != study.fingerprint:
+            raise CaseError(where, "", ..., f"{_display(out)} holds results of a different "
+                            f"study (the base case, set, variants or measures changed): use "
+                            f"--force to discard them")
+    by_key = {r.key: r for r in study.runs}
+    width = len(study.columns)
+    records: dict[tuple, Record] = {}
+    try:
+        with runs_file.open(newline="", encoding="utf-8") as f:
+            reader = csv.reader(f)
+            header = next(reader, None)
+            if header != [*study.columns, *RUN_COLUMNS]:
+                return {}
+            for row in reader:
+                key = tuple(row[:width])
+                if key in by_key and row[width] == "finished":
+                    records[key] = Record(by_key[key], "finished", row[width + 1],
+                                          int(row[width + 2]), float(row[width + 3]),
+                                          skipped=True)
+        with results_file.open(newline="", encoding="utf-8") as f:
+            reader = csv.reader(f)
+            header = next(reader, None)
+            if header != [*study.columns, "measure", "value"]:
+                return {}
+            for row in reader:
+                key = tuple(row[:width])
+                name = row[width]
+                if key in records and not name.startswith("EOC_"):
+                    records[key].measures[name] = float(row[width + 1])
+    except (OSError, ValueError, IndexError, StopIteration):
+        return {}  # unreadable: rerun everything rather than trust it
+    return {k: r for k, r in records.items() if r.measures}
+
+
+# --------------------------------------------------------------------------------------------
+# table.md
+
+_DEFAULT_FORMATS = {"E": ".7f", "EOC": ".3f"}
+_HEADERS = {**{f"E_p{p}_q{q}": f"E_{{{p},{q}}}" for p in measures.NORMS for q in measures.NORMS},
+            **{f"EOC_p{p}_q{q}": f"EOC_{{{p},{q}}}" for p in measures.NORMS
+               for q in measures.NORMS},
+            **{f"D{s}_q{q}": f"Delta_{{{s},{q}}}" for s in "LA" for q in measures.NORMS},
+            "DL": "Delta_L", "DA": "Delta_A"}
+
+
+def _row(cells: Sequence[str]) -> str:
+    """A Markdown table row; a ``|`` inside a cell (``|k|^(2/3)``) is escaped."""
+    return "| " + " | ".join(str(c).replace("|", "\\|") for c in cells) + " |"
+
+
+def _fmt(value: float | None, name: str, fmt: str | None) -> str:
+    if value is None or not math.isfinite(value):
+        return "n/a" if value is not None else ""
+    spec = fmt or _DEFAULT_FORMATS.get(name.split("_")[0], ".4e")
+    return format(value, spec)
+
+
+class _Agreement:
+    """Largest relative difference between computed and published values of one table."""
+
+    def __init__(self) -> None:
+        self.worst = 0.0
+        self.worst_eoc = 0.0
+        self.count = 0
+        self.missing = 0
+
+    def add(self, computed: float | None, published: float | None, name: str) -> None:
+        if published is None:
+            return
+        if computed is None or not math.isfinite(computed):
+            self.missing += 1
+            return
+        self.count += 1
+        if name.startswith("EOC"):
+            # Published EOC are rounded to 3 decimals: compared in absolute terms, apart.
+            self.worst_eoc = max(self.worst_eoc, abs(computed - published))
+            return
+        self.worst = max(self.worst, abs(computed - published) / abs(published))
+
+    def line(self, source: str) -> str:
+        if not self.count and not self.missing:
+            return ""
+        verdict = "reproduced" if self.worst <= AGREEMENT and not self.missing else "NOT reproduced"
+        text = (f"Published values ({source or 'the paper'}) in parentheses. Largest relative "
+                f"difference of the E values: {self.worst:.2e} ({verdict} to {AGREEMENT:g}; "
+                f"{self.count} published values compared")
+        if self.missing:
+            text += f", {self.missing} not computed"
+        text += ")."
+        if self.worst_eoc:
+            text += f" Largest absolute difference of the EOC values: {self.worst_eoc:.4f}."
+        return text
+
+
+def _select(study: Study, records: Sequence[Record], where: dict) -> list[Record]:
+    want = {study.columns.index(c): format_cell(v) for c, v in where.items()}
+    return [r for r in records if all(r.run.key[i] == v for i, v in want.items())]
+
+
+def render_tables(study: Study, records: Sequence[Record], eocs: dict) -> str:
+    """The Markdown of ``table.md``."""
+    done = sum(r.status != "pending" for r in records)
+    lines = [f"# {study.name}", "",
+             f"Generated by `flow study` from `{study.file.name}`: {done} of {len(records)} "
+             f"runs done ({sum(r.status == 'finished' for r in records)} finished, "
+             f"{sum(r.status == 'failed' for r in records)} failed).", ""]
+    for table in study.tables:
+        lines += _render_table(study, table, _select(study, records, table.where), eocs)
+    failed = [r for r in records if r.status == "failed"]
+    if failed:
+        lines += ["## Failed runs", ""]
+        for r in failed:
+            lines.append(f"- {_label(study, r.run)}: {r.message}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _label(study: Study, run: Run) -> str:
+    return ", ".join(f"{c} = {v}" for c, v in zip(study.columns, run.key))
+
+
+def _values(record: Record | None, eocs: dict) -> dict:
+    if record is None or record.status != "finished":
+        return {}
+    return {**record.measures, **eocs.get(record.run.key, {})}
+
+
+def _cell(record: Record | None, eocs: dict, name: str, published: float | None,
+          fmt: str | None, agreement: _Agreement) -> str:
+    if record is None:
+        text = "not run"
+        value = None
+    elif record.status == "failed":
+        text, value = "failed", None
+    elif record.status == "pending":
+        text, value = "pending", None
+    else:
+        value = _values(record, eocs).get(name)
+        text = _fmt(value, name, fmt)
+    agreement.add(value, published, name)
+    if published is not None:
+        text += f" ({_fmt(float(published), name, fmt)})"
+    return text
+
+
+def _render_table(study: Study, table: Table, records: list[Record], eocs: dict) -> list[str]:
+    lines = [f"## {table.title}", ""]
+    agreement = _Agreement()
+    if table.layout == "eoc":
+        # As printed in the paper: the row label (printed "p") is the temporal q and the
+        # column pairs are the spatial p = 1, 2, inf (NOTES.md).
+        over = study.columns.index(table.rows)
+        by_n = {r.run.values[over]: r for r in records}
+        header = ["N", "q"]
+        for p in measures.NORMS:
+            header += [f"E_{{{p},q}}", f"EOC_{{{p},q}}"]
+        lines += [_row(header), "|" + "---|" * len(header)]
+        for n in study.axes[table.rows]:
+            record = by_n.get(n)
+            published = (table.published or {}).get(format_cell(n))
+            for i, q in enumerate(measures.NORMS):
+                row = [str(n) if i == 0 else "", q]
+                for k, p in enumerate(measures.NORMS):
+                    for m, prefix in enumerate(("E", "EOC")):
+                        name = f"{prefix}_p{p}_q{q}"
+                        pub = published[i][2 * k + m] if published else None
+                        if prefix == "EOC" and name not in _values(record, eocs):
+                            cell = "" if pub is None else f"({_fmt(pub, name, None)})"
+                            if pub is not None and record is not None and \
+                                    record.status == "finished":
+                                agreement.missing += 1
+                        else:
+                            cell = _cell(record, eocs, name, pub, table.format, agreement)
+                        row.append(cell)
+                lines.append(_row(row))
+        lines += ["", "Rows: the temporal exponent q (printed as p in the paper); columns: the "
+                  "spatial exponent p (NOTES.md)."]
+    else:
+        param = table.columns if table.rows == "measure" else table.rows
+        index = study.columns.index(param)
+        by_value = {r.run.key[index]: r for r in records}
+        values = [format_cell(v) for v in study.axes[param]]
+        names = list(table.measures)
+        published = table.published or {}
+        if table.rows == "measure":
+            header = [""] + [table.labels.get(v, v) for v in values]
+            lines += [_row(header), "|" + "---|" * len(header)]
+            for name in names:
+                pub = published.get(name) or [None] * len(values)
+                row = [_HEADERS.get(name, name)]
+                for j, v in enumerate(values):
+                    row.append(_cell(by_value.get(v), eocs, name,
+                                     pub[j] if j < len(pub) else None, table.format, agreement))
+                lines.append(_row(row))
+        else:
+            header = [param] + [_HEADERS.get(n, n) for n in names]
+            lines += [_row(header), "|" + "---|" * len(header)]
+            for v in values:
+                pub = published.get(v) or [None] * len(names)
+                row = [table.labels.get(v, v)]
+                for j, name in enumerate(names):
+                    row.append(_cell(by_value.get(v), eocs, name,
+                                     pub[j] if j < len(pub) else None, table.format, agreement))
+                lines.append(_row(row))
+    lines.append("")
+    note = agreement.line(table.source)
+    if note:
+        lines += [note, ""]
+    return lines
+
+
+# --------------------------------------------------------------------------------------------
+# The command
+
+
+class _ArgumentParser(argparse.ArgumentParser):
+    """argparse that raises CaseError instead of exiting (the CLI prints it in one line)."""
+
+    def error(self, message: str):  # noqa: D102 - argparse API
+        raise CaseError("flow study", "", ..., f"{message} (see flow study --help)")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = _ArgumentParser(
+        prog="flow study",
+        description="Run every combination of a study directory's sweep on Dask and write "
+                    "STUDY_DIR/output/results.csv, runs.csv and table.md.")
+    parser.add_argument("study", help="study directory (holding study.yaml) or study file")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="worker processes of the local cluster (default: one per core)")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="use an existing Dask cluster, e.g. tcp://127.0.0.1:8786")
+    parser.add_argument("--force", action="store_true",
+                        help="rerun every run, discarding earlier results")
+    parser.add_argument("--quiet", action="store_true", help="no progress lines")
+    return parser
+
+
+def _priority(study: Study, run: Run) -> int:
+    """Expected cost ~ N^3 (N^2 steps of O(N)): long runs first, for a short makespan."""
+    n = run.overrides.get("curve.points", study.document.get("curve", {}).get("points", 100))
+    try:
+        return int(n) ** 3
+    except (TypeError, ValueError):
+        return 0
+
+
+def _client(args, pending: int):
+    """A Dask client: on ``--scheduler`` or on a new LocalCluster; returns (client, cluster)."""
+    from distributed import Client, LocalCluster
+
+    if args.scheduler is not None:
+        try:
+            return Client(args.scheduler, timeout="20s"), None
+        except (OSError, TimeoutError) as err:
+            raise CaseError("flow study", "--scheduler", args.scheduler,
+                            f"cannot connect to the Dask scheduler: {err}") from None
+    workers = args.workers or os.cpu_count() or 1
+    cluster = LocalCluster(n_workers=max(1, min(workers, pending)), threads_per_worker=1,
+                           processes=True, dashboard_address=None, host="127.0.0.1")
+    try:
+        return Client(cluster), cluster
+    except BaseException:
+        cluster.close()
+        raise
+
+
+def main(argv: Sequence[str], should_stop: Callable[[], bool] | None = None) -> int:
+    """``flow study STUDY_DIR [--workers N] [--scheduler ADDRESS] [--force] [--quiet]``.
+
+    Returns
+    -------
+    int
+        0 all runs finished, 3 some failed, 130 stopped by ``should_stop``.
+
+    Raises
+    ------
+    CaseError
+        A bad study file or bad arguments, before any run starts (the CLI exits 2).
+    """
+    args = _parser().parse_args(list(argv))
+    if args.workers is not None and args.workers < 1:
+        raise CaseError("flow study", "--workers", args.workers, "must be >= 1")
+    if args.workers is not None and args.scheduler is not None:
+        raise CaseError("flow study", "--workers", args.workers,
+                        "applies to the local cluster only; the --scheduler's cluster has its "
+                        "own workers")
+    wall0 = _time.perf_counter()
+    study = load_study(args.study)
+    say = (lambda text: None) if args.quiet else (lambda text: print(text, flush=True))
+    previous = {} if args.force else read_previous(study)
+    records = [previous.get(run.key) or Record(run) for run in study.runs]
+    out = study.output_dir
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "study.json", json.dumps(
+        {"fingerprint": study.fingerprint, "study": study.resolved}, indent=1, default=str)
+        + "\n")
+    write_outputs(study, records)
+    pending = [r for r in records if r.status != "finished"]
+    skipped = len(records) - len(pending)
+    total = len(records)
+    if skipped:
+        say(f"{study.name}: {skipped} of {total} runs already done, skipped "
+            f"(use --force to rerun them)")
+    stopped = False
+    if pending:
+        stopped = _execute(study, args, records, pending, skipped, say, should_stop)
+    finished = sum(r.status == "finished" for r in records)
+    failed = sum(r.status == "failed" for r in records)
+    state = "stopped" if stopped else "done"
+    say(f"{study.name}: {state}: {total} runs, {finished} finished, {failed} failed, "
+        f"{skipped} skipped, {total - finished - failed} pending; wall time "
+        f"{_time.perf_counter() - wall0:.1f} s; wrote {_display(out)}/results.csv, runs.csv, "
+        f"table.md")
+    if stopped:
+        return EXIT_STOPPED
+    return EXIT_FAILED if failed else EXIT_OK
+
+
+def _execute(study: Study, args, records: list[Record], pending: list[Record], done: int,
+             say: Callable[[str], None], should_stop: Callable[[], bool] | None) -> bool:
+    """Submit the pending runs, record them as they complete; True if stopped."""
+    from distributed import as_completed
+
+    client, cluster = _client(args, len(pending))
+    try:
+        where = _display(study.case_file)
+        futures = {}
+        for record in pending:
+            future = client.submit(execute_run, study.document, str(study.case_file), where,
+                                   record.run.overrides, study.measures, pure=False,
+                                   priority=_priority(study, record.run))
+            futures[future] = record
+        total = len(records)
+        completed = as_completed(list(futures))
+        while not completed.is_empty():
+            if should_stop is not None and should_stop():
+                client.cancel([f for f in futures if not f.done()])
+                write_outputs(study, records)
+                say(f"{study.name}: stopped; completed runs are kept, rerun to resume")
+                return True
+            if not completed.has_ready():
+                _time.sleep(0.1)
+                continue
+            for future in completed.next_batch(block=False):
+                record = futures[future]
+                if future.status == "finished":
+                    data = future.result()
+                    record.status = data["status"]
+                    record.message = data["message"]
+                    record.steps = int(data["steps"])
+                    record.wall_time = float(data["wall_time"])
+                    record.measures = dict(data["measures"])
+                elif future.status == "cancelled":
+                    continue
+                else:
+                    error = future.exception()
+                    record.status = "failed"
+                    record.message = f"{type(error).__name__}: {error}"
+                done += 1
+                write_outputs(study, records)
+                text = f"[{done}/{total}] {_label(study, record.run)}: {record.status} in " \
+                       f"{record.wall_time:.1f} s"
+                if record.status != "finished":
+                    text += f": {record.message}"
+                say(text)
+        return False
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()

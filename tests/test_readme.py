@@ -1,0 +1,42 @@
+"""README.md stays true: its case reference is the schema, its commands are the CI's."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+from flow.reference import BEGIN, END, case_reference_markdown
+
+ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text()
+
+
+def fenced_blocks() -> list[str]:
+    return [b.strip() for b in re.findall(r"^```[a-z]*\n(.*?)^```", README, flags=re.S | re.M)]
+
+
+def test_case_reference_is_generated_from_the_schema():
+    start = README.index(BEGIN)
+    end = README.index(END) + len(END)
+    assert README[start:end] == case_reference_markdown(), (
+        "README.md's case reference is stale: replace it with `python -m flow.reference`")
+
+
+def test_first_two_blocks_are_one_command_each_and_ci_runs_them():
+    install_run, install_test = fenced_blocks()[:2]
+    assert "\n" not in install_run and "flow run cases/" in install_run
+    assert "\n" not in install_test and "pytest" in install_test
+    script = (ROOT / ".ci" / "run").read_text()
+    assert "readme_commands.py 1" in script and "readme_commands.py 2" in script
+    printed = [subprocess.run([sys.executable, str(ROOT / ".ci" / "readme_commands.py"), str(i)],
+                              capture_output=True, text=True, check=True).stdout.strip()
+               for i in (1, 2)]
+    assert printed == [install_run, install_test]
+
+
+def test_the_case_in_the_first_command_exists():
+    install_run = fenced_blocks()[0]
+    case = re.search(r"flow run (cases/[\w.-]+)", install_run).group(1)
+    assert (ROOT / case / "case.yaml").exists()
