@@ -11,9 +11,12 @@ default filled in (written next to the output).
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import difflib
 import math
+import reprlib
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,6 +44,11 @@ PLACEMENTS = ("uniform", "shape-function", "crystalline")
 SHAPES = ("uniform", "smoothed", "abs", "power", "sqrt", "expression")
 TANGENTIAL_KINDS = ("none", "curvature-adjusted", "crystalline")
 EDGE_DETECTORS = ("inverse-quadratic", "exponential")
+
+#: Most vertices a curve may have (the self-intersection check is O(N^2)).
+MAX_POINTS = 1_000_000
+#: Largest integer for a step count (the compiled loop counts in int64).
+MAX_INT = 10**15
 
 # The test curves of Fig. 3 (Section 6), as expressions in u.
 FIG3 = {
@@ -80,7 +88,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "curve": {
         "type": Key("choice", "ellipse", "initial curve", choices=CURVE_TYPES),
         "points": Key("int", 100, "number of vertices N (for a file: default its own count)",
-                      low=3),
+                      low=3, high=MAX_POINTS),
         "radius": Key("number", 1.0, "circle radius", low=0, low_open=True,
                       applies=_only("type", "circle")),
         "center": Key("pair", [0.0, 0.0], "centre of the circle or ellipse",
@@ -163,7 +171,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "stop_stationary": Key("formula", None,
                                "stop when |A/A_prev - 1| and |L/L_prev - 1| < this",
                                variables=("N", "tau")),
-        "max_steps": Key("int", 100_000_000, "give up after this many steps", low=1),
+        "max_steps": Key("int", 100_000_000, "give up after this many steps", low=1,
+                         high=MAX_INT),
         "collapse_ratio": Key("number", 1e-6, "an edge below this * L/N is a breakdown",
                               low=0, low_open=True),
         "min_step": Key("number", 1e-14, "an adaptive step below this is a breakdown",
@@ -172,7 +181,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "output": {
         "every": Key("number", None, "snapshot every this much simulation time (tau-hat)",
                      low=0, low_open=True),
-        "every_steps": Key("int", None, "snapshot every this many steps", low=1),
+        "every_steps": Key("int", None, "snapshot every this many steps", low=1,
+                           high=MAX_INT),
         "fields": Key("fields", list(POINT_FIELDS), "point arrays written to each VTP"),
         "directory": Key("path", "output", "output directory, inside the case directory"),
     },
@@ -223,28 +233,146 @@ def _display(path: Path) -> str:
         return str(path)
 
 
+class _Shown:
+    """A long value shown abbreviated in a message (its ``repr`` is cut short)."""
+
+    def __init__(self, text: str) -> None:
+        self.text = text
+
+    def __repr__(self) -> str:
+        return self.text
+
+
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxdict, _REPR.maxlist, _REPR.maxtuple = 3, 4, 6, 6
+_REPR.maxstring, _REPR.maxother, _REPR.maxlong = 60, 60, 40
+MAX_SHOWN = 80
+
+
+def _shown(value: Any) -> Any:
+    """``value``, or a stand-in whose ``repr`` is at most about :data:`MAX_SHOWN` characters."""
+    if value is ... or value is None or isinstance(value, (bool, float)):
+        return value
+    if isinstance(value, int) and abs(value) < 10**30:
+        return value
+    if isinstance(value, str) and len(value) <= MAX_SHOWN:
+        return value
+    if isinstance(value, int):
+        return _Shown(f"<an integer of about {int(value.bit_length() * 0.30103) + 1} digits>")
+    try:
+        text = _REPR.repr(value)
+    except (ValueError, RecursionError):  # e.g. ints beyond Python's str-conversion limit
+        text = f"<{type(value).__name__}>"
+    if len(text) > MAX_SHOWN:
+        text = text[: MAX_SHOWN - 3] + "..."
+    return _Shown(text)
+
+
+def _error(file: str, key: str, value: Any, rule: str) -> CaseError:
+    """A :class:`CaseError` whose message is one line of reasonable length."""
+    rule = " ".join(part.strip() for part in str(rule).splitlines() if part.strip())
+    if len(rule) > 300:
+        rule = rule[:297] + "..."
+    return CaseError(file, key, _shown(value), rule)
+
+
 def case_file(path: str | Path) -> Path:
     """The case file of a case directory (or the file itself)."""
     path = Path(path)
     return path / CASE_FILE if path.is_dir() else path
 
 
+class _Loader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses duplicate keys (YAML would keep the last silently)."""
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            self.flatten_mapping(node)
+            seen: dict = {}
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    first = seen.get(key)
+                except TypeError:  # unhashable: SafeLoader reports it below
+                    continue
+                if first is not None:
+                    mark = key_node.start_mark
+                    raise _DuplicateKey(key, first, mark)
+                seen[key] = key_node.start_mark
+        return super().construct_mapping(node, deep=deep)
+
+
+class _DuplicateKey(Exception):
+    def __init__(self, key, first, mark) -> None:
+        super().__init__(key)
+        self.key, self.first, self.mark = key, first, mark
+
+
+#: Deepest nesting of YAML collections a case may have (a case needs 3: section, key, list).
+MAX_NESTING = 16
+#: Most YAML nodes (collections and scalars, aliases counted once) a case may have.
+MAX_NODES = 100_000
+
+
+def _check_structure(document: Any, where: str) -> None:
+    """Refuse self-referencing YAML (``&a [*a]``), deep nesting and huge documents."""
+    seen: set[int] = set()
+    stack: list[tuple[Any, int, tuple[int, ...]]] = [(document, 0, ())]
+    count = 0
+    while stack:
+        node, depth, path = stack.pop()
+        if not isinstance(node, (dict, list)):
+            continue
+        if id(node) in path:
+            raise _error(where, "", ..., "a YAML alias refers to a collection that contains it: "
+                         "a case must be a finite tree of values")
+        if depth >= MAX_NESTING:
+            raise _error(where, "", ..., f"values are nested more than {MAX_NESTING} levels deep")
+        if id(node) in seen:
+            continue
+        seen.add(id(node))
+        items = list(node.keys()) + list(node.values()) if isinstance(node, dict) else node
+        count += len(items)
+        if count > MAX_NODES:
+            raise _error(where, "", ..., f"more than {MAX_NODES} values: not a case file")
+        for item in items:
+            stack.append((item, depth + 1, path + (id(node),)))
+
+
 def read_document(file: Path, where: str) -> Any:
     """``yaml.safe_load`` of ``file`` with errors as :class:`CaseError` (line and column)."""
     if not file.exists():
-        raise CaseError(where, "", ..., "file not found")
+        if not file.parent.exists() or file.name != CASE_FILE:
+            raise _error(where, "", ..., "no such case directory or case file")
+        raise _error(where, "", ..., f"file not found: a case directory must hold {CASE_FILE}")
+    if file.is_dir():
+        raise _error(where, "", ..., f"is a directory without {CASE_FILE}")
     try:
         text = file.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as err:
-        raise CaseError(where, "", ..., f"cannot be read: {err}") from None
+        raise _error(where, "", ..., f"cannot be read: {err}") from None
+    if len(text) > 1_000_000:
+        raise _error(where, "", ..., "is larger than 1 MB: not a case file")
     try:
-        return yaml.safe_load(text)
+        document = yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
+    except _DuplicateKey as dup:
+        raise _error(where, "", ..., f"duplicate key {dup.key!r} at line {dup.mark.line + 1} "
+                     f"(first at line {dup.first.line + 1}): give each key once") from None
     except yaml.MarkedYAMLError as err:
         mark = err.problem_mark
         at = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
-        raise CaseError(where, "", ..., f"YAML syntax error at {at}{err.problem}") from None
+        raise _error(where, "", ..., f"YAML syntax error at {at}{err.problem}") from None
     except yaml.YAMLError as err:
-        raise CaseError(where, "", ..., f"YAML error: {err}") from None
+        raise _error(where, "", ..., f"YAML error: {err}") from None
+    except RecursionError:
+        raise _error(where, "", ..., f"values are nested too deeply (at most {MAX_NESTING} "
+                     "levels)") from None
+    except ValueError as err:  # an integer beyond Python's str-conversion limit
+        rule = ("a number has too many digits" if "digits" in str(err)
+                else f"YAML value error: {err}")
+        raise _error(where, "", ..., rule) from None
+    _check_structure(document, where)
+    return document
 
 
 def parse_override(text: str) -> tuple[str, Any]:
@@ -252,7 +380,7 @@ def parse_override(text: str) -> tuple[str, Any]:
     key, sep, value = text.partition("=")
     key = key.strip()
     if not sep or not key:
-        raise CaseError("--set", "", text, "must be KEY=VALUE, e.g. time.end=0.5")
+        raise _error("--set", "", ..., f"{text!r} must be KEY=VALUE, e.g. time.end=0.5")
     try:
         parsed = yaml.safe_load(value) if value.strip() else None
     except yaml.YAMLError:
@@ -273,7 +401,7 @@ def apply_overrides(document: dict, overrides: Sequence[str] | Mapping[str, Any]
             if child is None:
                 child = node[part] = {}
             if not isinstance(child, dict):
-                raise CaseError(where, ".".join(parts[: depth + 1]), child, "is not a section")
+                raise _error(where, ".".join(parts[: depth + 1]), child, "is not a section")
             node = child
         node[parts[-1]] = value
     return document
@@ -287,20 +415,22 @@ class _Checker:
         self.directory = directory
 
     def error(self, key: str, value: Any, rule: str) -> CaseError:
-        return CaseError(self.where, key, value, rule)
+        return _error(self.where, key, value, rule)
 
     def unknown(self, key: str, name: str, known: Sequence[str]) -> CaseError:
         close = difflib.get_close_matches(name, list(known), n=1, cutoff=0.6)
         hint = f" (did you mean {close[0]!r}?)" if close else f" (known: {', '.join(known)})"
         path = f"{key}.{name}" if key else name
-        return CaseError(self.where, "", ..., f"unknown key {path!r}{hint}")
+        return _error(self.where, "", ..., f"unknown key {path!r}{hint}")
 
     def number(self, key: str, value: Any, spec: Key) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float, str)):
             raise self.error(key, value, "must be a number")
         try:
             number = float(value)
-        except (ValueError, OverflowError):
+        except OverflowError:
+            raise self.error(key, value, "must be a finite number") from None
+        except ValueError:
             raise self.error(key, value, "must be a number") from None
         if not math.isfinite(number):
             raise self.error(key, value, "must be a finite number")
@@ -314,13 +444,16 @@ class _Checker:
             if not spec.low_open and not number >= spec.low:
                 raise self.error(key, value, f"must be >= {spec.low:g}")
         if spec.high is not None and not number <= spec.high:
-            raise self.error(key, value, f"must be <= {spec.high:g}")
+            high = str(spec.high) if isinstance(spec.high, int) else f"{spec.high:g}"
+            raise self.error(key, value, f"must be <= {high}")
 
     def integer(self, key: str, value: Any, spec: Key) -> int:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.error(key, value, "must be an integer")
         if isinstance(value, float) and not (math.isfinite(value) and value.is_integer()):
             raise self.error(key, value, "must be an integer")
+        if isinstance(value, float) and abs(value) >= 2**53:
+            raise self.error(key, value, "must be an integer (written without an exponent)")
         number = int(value)
         self.bounds(key, value, number, spec)
         return number
@@ -331,10 +464,10 @@ class _Checker:
         try:
             return parse_expression(str(value), variables, where=f"{self.where}: {key}")
         except ExpressionError as err:
-            raise CaseError(self.where, key, value, _rule_of(err, str(value))) from None
+            raise _error(self.where, key, value, _rule_of(err, str(value))) from None
 
     def check(self, section: str, name: str, value: Any, spec: Key) -> Any:
-        key = f"{section}.{name}"
+        key = f"{section}.{name}" if section else name
         kind = spec.kind
         if value is None:
             return None
@@ -414,11 +547,12 @@ def resolve_case(document: Any, where: str, directory: Path) -> dict:
         For the first problem found, with the key path, the value and the rule.
     """
     checker = _Checker(where, directory)
+    _check_structure(document, where)
     if document is None:
-        raise CaseError(where, "", ..., "the file is empty: it must be a mapping with sections "
+        raise _error(where, "", ..., "the file is empty: it must be a mapping with sections "
                         + ", ".join(SECTIONS))
     if not isinstance(document, dict):
-        raise CaseError(where, "", ..., f"must be a mapping with sections {', '.join(SECTIONS)}, "
+        raise _error(where, "", ..., f"must be a mapping with sections {', '.join(SECTIONS)}, "
                         f"not {type(document).__name__}")
     for name in document:
         if not isinstance(name, str) or (name not in SCHEMA and name not in TOP_LEVEL):
@@ -433,7 +567,7 @@ def resolve_case(document: Any, where: str, directory: Path) -> dict:
         if given is None:
             given = {}
         if not isinstance(given, dict):
-            raise CaseError(where, section, given, "must be a mapping of keys")
+            raise _error(where, section, given, "must be a mapping of keys")
         for name in given:
             if not isinstance(name, str) or name not in keys:
                 raise checker.unknown(section, str(name), list(keys))
@@ -448,7 +582,7 @@ def resolve_case(document: Any, where: str, directory: Path) -> dict:
             if not applies:
                 if given.get(name) is not None:
                     selector, options = spec.applies
-                    raise CaseError(where, f"{section}.{name}", given[name],
+                    raise _error(where, f"{section}.{name}", given[name],
                                     f"does not apply to {section}.{selector} = "
                                     f"{values[selector]!r} (applies to: {', '.join(options)})")
                 continue
@@ -465,59 +599,62 @@ def _check_combinations(resolved: dict, where: str) -> None:
     if curve["type"] == "parametric":
         for key in ("x1", "x2"):
             if curve.get(key) is None:
-                raise CaseError(where, f"curve.{key}", ..., "is required for curve.type: parametric")
+                raise _error(where, f"curve.{key}", ..., "is required for curve.type: parametric")
     if curve["type"] == "file" and curve.get("file") is None:
-        raise CaseError(where, "curve.file", ..., "is required for curve.type: file")
+        raise _error(where, "curve.file", ..., "is required for curve.type: file")
     if curve.get("placement") == "shape-function" and curve.get("placement_shape") == "expression":
         if curve.get("placement_phi") is None:
-            raise CaseError(where, "curve.placement_phi", ...,
+            raise _error(where, "curve.placement_phi", ...,
                             "is required for placement_shape: expression")
     law = velocity["law"]
     if law in ("anisotropic", "forced"):
         if velocity.get("w") is None:
-            raise CaseError(where, "velocity.w", ..., f"is required for velocity.law: {law}")
+            raise _error(where, "velocity.w", ..., f"is required for velocity.law: {law}")
     if law == "forced" and velocity.get("F") is None:
-        raise CaseError(where, "velocity.F", ..., "is required for velocity.law: forced")
+        raise _error(where, "velocity.F", ..., "is required for velocity.law: forced")
     if law == "position":
         if (velocity.get("F") is None) == (velocity.get("force") is None):
-            raise CaseError(where, "velocity.F", velocity.get("F", ...),
+            raise _error(where, "velocity.F", velocity.get("F", ...),
                             "give exactly one of velocity.F and velocity.force for the position law")
         if velocity.get("force") is None:
             for key in ("p", "q"):
                 if velocity.get(key) is not None:
-                    raise CaseError(where, f"velocity.{key}", velocity[key],
+                    raise _error(where, f"velocity.{key}", velocity[key],
                                     "only applies with velocity.force")
     if law in ("geodesic", "sharp-image") and velocity.get("image") is None:
-        raise CaseError(where, "velocity.image", ..., f"is required for velocity.law: {law}")
+        raise _error(where, "velocity.image", ..., f"is required for velocity.law: {law}")
     if law == "sharp-image" and not velocity["F_min"] < velocity["F_max"]:
-        raise CaseError(where, "velocity.F_min", velocity["F_min"], "must be < velocity.F_max")
+        raise _error(where, "velocity.F_min", velocity["F_min"], "must be < velocity.F_max")
     if tangential["kind"] == "curvature-adjusted":
         shape = tangential["shape"]
         eps = tangential["epsilon"]
         if shape == "smoothed" and not 0.0 <= eps <= 1.0:
-            raise CaseError(where, "tangential.epsilon", eps, "must be in [0, 1] for shape smoothed")
+            raise _error(where, "tangential.epsilon", eps, "must be in [0, 1] for shape smoothed")
         if shape == "sqrt" and not eps > 0.0:
-            raise CaseError(where, "tangential.epsilon", eps, "must be > 0 for shape sqrt")
+            raise _error(where, "tangential.epsilon", eps, "must be > 0 for shape sqrt")
         if shape == "expression" and tangential.get("phi") is None:
-            raise CaseError(where, "tangential.phi", ..., "is required for shape: expression")
+            raise _error(where, "tangential.phi", ..., "is required for shape: expression")
     if curve.get("placement") == "shape-function":
         if curve["placement_shape"] == "smoothed" and not curve["placement_epsilon"] <= 1.0:
-            raise CaseError(where, "curve.placement_epsilon", curve["placement_epsilon"],
+            raise _error(where, "curve.placement_epsilon", curve["placement_epsilon"],
                             "must be in [0, 1] for placement_shape smoothed")
     if time["end"] is None and time["stop_area_ratio"] is None and time["stop_stationary"] is None:
-        raise CaseError(where, "time.end", ..., "is required (or a stopping rule: "
+        raise _error(where, "time.end", ..., "is required (or a stopping rule: "
                         "time.stop_area_ratio or time.stop_stationary)")
     output = resolved["output"]
     if output["every"] is not None and output["every_steps"] is not None:
-        raise CaseError(where, "output.every_steps", output["every_steps"],
+        raise _error(where, "output.every_steps", output["every_steps"],
                         "give output.every or output.every_steps, not both")
 
 
 def _inside(directory: Path, relative: str, where: str, key: str) -> Path:
     path = (directory / relative).resolve()
     base = directory.resolve()
-    if path != base and base not in path.parents:
-        raise CaseError(where, key, relative, "must stay inside the case directory")
+    if base not in path.parents:
+        rule = ("must be a subdirectory of the case directory, not the case directory itself"
+                if path == base else "must stay inside the case directory (a relative path "
+                "such as 'output'); use --output DIR to write elsewhere")
+        raise _error(where, key, relative, rule)
     return path
 
 
@@ -533,45 +670,98 @@ def _parametric(x1: str, x2: str, where: str) -> Callable[[np.ndarray], np.ndarr
     return curve
 
 
-def _read_points(path: Path, where: str) -> np.ndarray:
-    """Points from CSV/TXT (two columns) or a polyline mesh (pyvista/meshio)."""
+def _check_input_file(path: Path, given: str, where: str, key: str) -> None:
     if not path.exists():
-        raise CaseError(where, "curve.file", str(path.name), "file not found")
-    suffix = path.suffix.lower()
-    if suffix in (".csv", ".txt", ".dat", ".xy"):
-        try:
-            text = path.read_text(encoding="utf-8")
-            rows = []
-            for line in text.splitlines():
-                line = line.strip()
-                if not line or line.startswith("#"):
-                    continue
-                parts = [p for p in line.replace(",", " ").replace(";", " ").split()]
-                try:
-                    rows.append([float(p) for p in parts[:2]] if len(parts) >= 2 else None)
-                except ValueError:
-                    if rows:
-                        raise
-                    continue  # a header line
-                if rows[-1] is None:
-                    raise ValueError(f"line {line!r} has fewer than two columns")
-            points = np.array(rows, dtype=float)
-        except (ValueError, UnicodeDecodeError) as err:
-            raise CaseError(where, "curve.file", path.name,
-                            f"must hold two numeric columns x1, x2: {err}") from None
-    else:
-        import pyvista as pv
+        raise _error(where, key, given, "file not found (paths are relative to the case "
+                     "directory)")
+    if not path.is_file():
+        raise _error(where, key, given, "is not a file")
+    if path.stat().st_size == 0:
+        raise _error(where, key, given, "is an empty file")
 
+
+@contextlib.contextmanager
+def _quiet_vtk():
+    """No VTK messages on stderr and no reader warnings while a user's file is read."""
+    from vtkmodules.vtkCommonCore import vtkObject
+
+    previous = vtkObject.GetGlobalWarningDisplay()
+    vtkObject.GlobalWarningDisplayOff()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            yield
+    finally:
+        vtkObject.SetGlobalWarningDisplay(previous)
+
+
+def _read_table(path: Path, given: str, where: str) -> np.ndarray:
+    """Two numeric columns (comma, semicolon or blank separated; ``#`` comments; one header)."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        raise _error(where, "curve.file", given, f"cannot be read as text: {err}") from None
+    rows = []
+    header_allowed = True
+    for number, line in enumerate(text.splitlines(), start=1):
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        parts = line.replace(",", " ").replace(";", " ").split()
         try:
+            if len(parts) < 2:
+                raise ValueError
+            rows.append([float(parts[0]), float(parts[1])])
+        except ValueError:
+            if header_allowed and len(parts) >= 2:
+                header_allowed = False
+                continue
+            raise _error(where, "curve.file", given, f"line {number} ({line[:40]!r}) must hold "
+                         "two numbers x1, x2") from None
+        header_allowed = False
+    return np.array(rows, dtype=float).reshape(-1, 2)
+
+
+def _read_mesh(path: Path, given: str, where: str) -> np.ndarray:
+    """The vertices of a polyline mesh, in the order of its first line cell if it has one."""
+    import pyvista as pv
+
+    try:
+        with _quiet_vtk():
             mesh = pv.read(path)
-        except Exception as err:  # noqa: BLE001 - readers raise many types
-            raise CaseError(where, "curve.file", path.name,
-                            f"cannot be read as a mesh: {err}") from None
-        points = np.asarray(mesh.points, dtype=float)[:, :2]
-    if points.ndim != 2 or points.shape[0] < 3:
-        raise CaseError(where, "curve.file", path.name, "must hold at least 3 points")
-    if np.allclose(points[0], points[-1]):
-        points = points[:-1]
+    except Exception as err:  # noqa: BLE001 - readers raise many types
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise _error(where, "curve.file", given, f"cannot be read as a mesh: {first}") from None
+    if isinstance(mesh, pv.MultiBlock) or not hasattr(mesh, "points"):
+        raise _error(where, "curve.file", given, "must hold one polyline, not a multi-block set")
+    points = np.asarray(mesh.points, dtype=float)
+    if points.shape[0] == 0:
+        raise _error(where, "curve.file", given, "cannot be read as a mesh or holds no points")
+    lines = getattr(mesh, "lines", None)
+    if lines is not None and len(lines) > 1:
+        count = int(lines[0])
+        ids = np.asarray(lines[1:1 + count], dtype=int)
+        points = points[ids]
+    return points[:, :2]
+
+
+def _read_points(directory: Path, given: str, where: str) -> np.ndarray:
+    """Points from CSV/TXT (two columns) or a polyline mesh (pyvista/meshio)."""
+    path = directory / given
+    _check_input_file(path, given, where, "curve.file")
+    if path.suffix.lower() in (".csv", ".txt", ".dat", ".xy"):
+        points = _read_table(path, given, where)
+    else:
+        points = _read_mesh(path, given, where)
+    if points.shape[0] > 1 and np.array_equal(points[0], points[-1]):
+        points = points[:-1]  # a closed polyline may repeat its first point
+    distinct = np.unique(points, axis=0).shape[0] if points.size else 0
+    if distinct < 3:
+        raise _error(where, "curve.file", given, f"holds {distinct} distinct points: a closed "
+                     "curve needs at least 3")
+    if points.shape[0] > MAX_POINTS:
+        raise _error(where, "curve.file", given, f"holds {points.shape[0]} points: at most "
+                     f"{MAX_POINTS}")
     return points
 
 
@@ -591,7 +781,7 @@ def build_curve(curve: dict, where: str, directory: Path) -> np.ndarray:
     kind = curve["type"]
     n = curve["points"]
     if kind == "file":
-        return _read_points(directory / curve["file"], where)
+        return _read_points(directory, curve["file"], where)
     if kind == "circle":
         r = curve["radius"]
         cx, cy = curve["center"]
@@ -615,21 +805,28 @@ def build_curve(curve: dict, where: str, directory: Path) -> np.ndarray:
     return placement.place_by_shape(z, n, shape)
 
 
-def load_image(path: Path, where: str, invert: bool) -> np.ndarray:
+def load_image(path: Path, where: str, invert: bool, given: str | None = None) -> np.ndarray:
     """A grayscale image in [0, 1] (row 0 on top)."""
-    if not path.exists():
-        raise CaseError(where, "velocity.image", path.name, "file not found")
+    given = path.name if given is None else given
+    _check_input_file(path, given, where, "velocity.image")
     import imageio.v3 as iio
 
     try:
-        data = np.asarray(iio.imread(path), dtype=float)
-    except Exception as err:  # noqa: BLE001 - image plugins raise many types
-        raise CaseError(where, "velocity.image", path.name, f"is not a readable image: {err}") from None
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            # From bytes: imageio's plugin probing leaves a file handle of a non-image open.
+            data = np.asarray(iio.imread(path.read_bytes(), extension=path.suffix or None),
+                              dtype=float)
+    except Exception:  # noqa: BLE001 - image plugins raise many types
+        raise _error(where, "velocity.image", given, "is not a readable image (PNG, JPEG, "
+                     "TIFF, BMP, ...)") from None
     if data.ndim == 3:
         data = data[..., :3].mean(axis=2) if data.shape[2] >= 3 else data[..., 0]
     if data.ndim != 2 or min(data.shape) < 2:
-        raise CaseError(where, "velocity.image", path.name,
-                        f"must be a 2D image of at least 2x2 pixels, got shape {data.shape}")
+        raise _error(where, "velocity.image", given,
+                     f"must be a 2D image of at least 2x2 pixels, got shape {data.shape}")
+    if not np.all(np.isfinite(data)):
+        raise _error(where, "velocity.image", given, "has pixels that are not finite numbers")
     top = float(data.max())
     if top > 1.0:
         data = data / (65535.0 if top > 255.0 else 255.0)
@@ -657,13 +854,14 @@ def build_law(velocity: dict, where: str, directory: Path) -> NormalVelocity:
             return laws.position(F=velocity["F"])
         if law == "expression":
             return laws.expression(velocity.get("w") or "1", velocity.get("F") or "0")
-        image = load_image(directory / velocity["image"], where, velocity["invert"])
+        image = load_image(directory / velocity["image"], where, velocity["invert"],
+                           given=velocity["image"])
         if law == "geodesic":
             return laws.geodesic(image, velocity["domain"], velocity["edge"],
                                  velocity["smoothing"], velocity["edge_scale"])
         return laws.sharp_image(image, velocity["domain"], velocity["F_max"], velocity["F_min"])
     except ExpressionError as err:
-        raise CaseError(where, "velocity", ..., str(err)) from None
+        raise _error(where, "velocity", ..., str(err)) from None
 
 
 def build_tangential(tangential: dict, where: str) -> Tangential:
@@ -686,7 +884,7 @@ def _formula(value, variables: dict, where: str, key: str) -> float:
     else:
         result = float(value)
     if not (result > 0 and math.isfinite(result)):
-        raise CaseError(where, key, value, f"gives {result!r}: must be > 0")
+        raise _error(where, key, value, f"gives {result!r}: must be > 0")
     return result
 
 
@@ -732,6 +930,28 @@ def load_case(path: str | Path, overrides: Sequence[str] | Mapping[str, Any] = (
     return build_case(document, file, where, output=output)
 
 
+def _usable_polygon(x: np.ndarray, where: str, key: str, value: Any) -> np.ndarray:
+    """The counter-clockwise polygon of ``x``, or a CaseError saying why it cannot start a run."""
+    from flow.kernels import find_self_intersection
+
+    try:
+        return prepare_polygon(x)[0]
+    except GeometryError as err:
+        rule = str(err)
+        xs = np.ascontiguousarray(x, dtype=float)
+        if xs.ndim == 2 and xs.shape[1] == 2 and np.all(np.isfinite(xs)):
+            distinct = np.unique(xs, axis=0).shape[0]
+            edges = np.hypot(*(xs - np.roll(xs, 1, axis=0)).T)
+            if distinct < 3:
+                rule = f"it has {distinct} distinct points: a closed curve needs at least 3"
+            elif distinct == xs.shape[0] and np.all(edges > 0) and xs.shape[0] >= 4:
+                i, j = find_self_intersection(xs)
+                if i >= 0:
+                    rule = (f"it self-intersects: edges {i} and {j} cross (edge i joins "
+                            f"vertices i-1 and i); the initial curve must be simple")
+        raise _error(where, key, value, f"the initial curve is not usable: {rule}") from None
+
+
 def build_case(document: Any, file: Path, where: str, *, output: str | Path | None = None) -> Case:
     """Validate an already loaded document (see :func:`load_case`)."""
     directory = file.parent
@@ -739,22 +959,22 @@ def build_case(document: Any, file: Path, where: str, *, output: str | Path | No
         "points" in document["curve"])
     resolved = resolve_case(document, where, directory)
     curve = resolved["curve"]
+    key, value = ("curve.file", curve["file"]) if curve["type"] == "file" else ("curve", ...)
     try:
         x = build_curve(curve, where, directory)
         if curve["type"] == "file":
+            x = _usable_polygon(x, where, key, value)  # the file's own polygon, as given
             if points_given:
                 x = _resample_closed(x, curve["points"])
             else:
                 curve["points"] = int(x.shape[0])
-        x0, _ = prepare_polygon(x)
-    except GeometryError as err:
-        raise CaseError(where, "curve", ..., f"the initial curve is not usable: {err}") from None
+        x0 = _usable_polygon(x, where, key, value)
     except ExpressionError as err:
-        raise CaseError(where, "curve", ..., str(err)) from None
+        raise _error(where, "curve", ..., str(err)) from None
     except FlowError as err:
         if isinstance(err, CaseError):
             raise
-        raise CaseError(where, "curve", ..., str(err)) from None
+        raise _error(where, "curve", ..., str(err)) from None
     law = build_law(resolved["velocity"], where, directory)
     tangential = build_tangential(resolved["tangential"], where)
     time = build_time(resolved["time"], x0.shape[0], where)

@@ -42,8 +42,13 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
     parser.add_argument("--version", action="store_true", help="print the version and exit")
     sub = parser.add_subparsers(dest="command")
+    # --debug also after the command (flow run CASE --debug); SUPPRESS keeps the main default.
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                        help="show tracebacks")
 
-    run = sub.add_parser("run", help="run a case directory and write its VTP/PVD series")
+    run = sub.add_parser("run", help="run a case directory and write its VTP/PVD series",
+                         parents=[common])
     run.add_argument("case", help="case directory (holding case.yaml) or case file")
     run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                      help="override a key for this run, e.g. --set time.end=0.5")
@@ -53,11 +58,13 @@ def _parser() -> argparse.ArgumentParser:
                      help="continue an interrupted or stopped run from its last snapshot")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
 
-    check = sub.add_parser("check", help="validate a case directory without running it")
+    check = sub.add_parser("check", help="validate a case directory without running it",
+                           parents=[common])
     check.add_argument("case")
     check.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
 
-    new = sub.add_parser("new", help="write a commented starter case directory")
+    new = sub.add_parser("new", help="write a commented starter case directory",
+                         parents=[common])
     new.add_argument("name", help="directory to create")
 
     bench = sub.add_parser("bench", help="benchmark the time loop (the Table 6 problem)",
@@ -110,11 +117,24 @@ def _new(args) -> int:
     return EXIT_OK
 
 
+def _one_line(err: BaseException) -> str:
+    """The message of ``err`` on one line (a bad case gets exactly one line on stderr)."""
+    text = " ".join(part.strip() for part in str(err).splitlines() if part.strip())
+    return text or type(err).__name__
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``flow`` command; returns the exit code."""
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = _parser()
-    args = parser.parse_args(argv)
+    # `bench` and `study` parse their own options (argparse's REMAINDER would refuse a
+    # leading option such as `flow bench --json`).
+    first = next((i for i, a in enumerate(argv) if not a.startswith("-")), None)
+    if first is not None and argv[first] in ("bench", "study"):
+        args = parser.parse_args(argv[: first + 1])
+        args.args = argv[first + 1:]
+    else:
+        args = parser.parse_args(argv)
     if args.version:
         from flow import __version__
 
@@ -142,13 +162,16 @@ def main(argv: list[str] | None = None) -> int:
 
             stop.install()
             return study.main(args.args, should_stop=stop)
-    except FlowError as err:
+    except (FlowError, OSError) as err:
         if args.debug:
             traceback.print_exc()
-        print(f"flow: error: {err}", file=sys.stderr)
+        print(f"flow: error: {_one_line(err)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("flow: interrupted", file=sys.stderr)
         return EXIT_SIGNAL.get(stop.signal, 130)
     return EXIT_BAD_INPUT
 
+
+if __name__ == "__main__":
+    sys.exit(main())

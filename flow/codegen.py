@@ -63,13 +63,27 @@ def shape_dphi(k):
 '''
 
 
+# The law arguments of the loop functions in flow/scheme.py; in a kernel module the calls
+# go to the module's own functions instead (direct calls, and a signature numba can cache).
+_LAW_ARGUMENTS = "law_w, law_f, shape_phi, shape_dphi, "
+_LAW_NAMES = ("law_w", "law_f", "shape_phi", "shape_dphi")
+
+
 def _loop_source() -> str:
-    """The source of :data:`flow.scheme.LOOP_FUNCTIONS`, compiled with ``cache=True``."""
+    """:data:`flow.scheme.LOOP_FUNCTIONS` with the law bound, compiled with ``cache=True``."""
     parts = []
     for function in scheme.LOOP_FUNCTIONS:
         text = inspect.getsource(function.py_func)
-        text = re.sub(r"^@njit\(.*\)$", '@njit(cache=True, error_model="numpy")', text,
-                      count=1, flags=re.M)
+        if not text.startswith('@njit(error_model="numpy")\n'):
+            raise RuntimeError(f"flow.scheme.{function.__name__} must be decorated with "
+                               f'@njit(error_model="numpy") to be copied')
+        text = '@njit(cache=True, error_model="numpy")' + text[len('@njit(error_model="numpy")'):]
+        text = text.replace(_LAW_ARGUMENTS, "")
+        for name in _LAW_NAMES:
+            # Every remaining use must be a call of the module-level function.
+            if re.search(rf"\b{name}\b(?!\()", text):
+                raise RuntimeError(f"flow.scheme.{function.__name__} uses {name} other than "
+                                   f"in a call or in the argument run {_LAW_ARGUMENTS.strip()!r}")
         parts.append(text)
     return "\n\n".join(parts)
 
@@ -86,8 +100,9 @@ def cache_dir() -> Path:
 def compile_functions(w: Expression, f: Expression, phi: Expression, dphi: Expression) -> ModuleType:
     """Return a module with the compiled ``law_w, law_f, shape_phi, shape_dphi`` and the loop.
 
-    The module also holds its own compiled copy of the time loop
-    (``compute_velocities``, ``adaptive_step``, ``semi_implicit_step``, ``advance``).
+    The module also holds its own copy of the time loop, ``compute_velocities(x, wk, img,
+    box, tangential, kappa1, kappa2)`` and ``advance(...)``: the functions of
+    :mod:`flow.scheme` without the four law arguments, calling the module's own.
 
     Parameters
     ----------

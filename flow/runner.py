@@ -84,13 +84,29 @@ def _looks_like_output(directory: Path) -> bool:
     return (directory / "run.json").exists() or (directory / "curve.pvd").exists()
 
 
-def prepare_output(directory: Path, *, force: bool, resume: bool, where: str) -> None:
-    """Make sure a run never silently mixes with an earlier run's files."""
+def _check_output_place(directory: Path, case_dir: Path, where: str) -> None:
+    """The output directory must not be (or contain) the case directory: --force deletes it."""
+    out, base = directory.resolve(), case_dir.resolve()
+    if out == base or out in base.parents:
+        raise CaseError(where, "output", str(directory),
+                        "is the case directory or contains it: choose a separate directory")
+    if out.exists() and not out.is_dir():
+        raise CaseError(where, "output", str(directory), "exists and is not a directory")
+
+
+def prepare_output(directory: Path, *, force: bool, resume: bool, where: str) -> bool:
+    """Make sure a run never silently mixes with an earlier run's files.
+
+    Returns True when the run continues an earlier one (``resume`` and a snapshot to start
+    from); a ``resume`` of a run that died before its first snapshot starts afresh.
+    """
     if resume:
-        if not (directory / "curve.pvd").exists():
+        if (directory / "curve.pvd").exists():
+            return True
+        if not (directory / "run.json").exists():
             raise CaseError(where, "output", str(directory),
                             "has no earlier run to resume (no curve.pvd): run without --resume")
-        return
+        force = True  # an earlier run that died before its first snapshot: start again
     if directory.exists() and any(directory.iterdir()):
         if not force:
             raise CaseError(where, "output", str(directory),
@@ -102,6 +118,7 @@ def prepare_output(directory: Path, *, force: bool, resume: bool, where: str) ->
                             "delete it even with --force")
         shutil.rmtree(directory)
     directory.mkdir(parents=True, exist_ok=True)
+    return False
 
 
 def _field_data(snapshot: Snapshot, area0: float) -> dict[str, Any]:
@@ -179,6 +196,7 @@ def run_case(
     measures: Sequence[Any] = (),
     should_stop: Callable[[], bool] | None = None,
     case: Case | None = None,
+    poll_steps: int | None = None,
 ) -> RunResult:
     """Validate and run a case directory, writing the series (the CLI's ``flow run``).
 
@@ -201,6 +219,8 @@ def run_case(
         ``on_output(snapshot)`` and ``results() -> dict``; computed while the run runs.
     should_stop : callable, optional
         Polled during the run; True ends it as ``stopped`` with the current state written.
+    poll_steps : int, optional
+        Poll ``should_stop`` at least every this many steps (default about 4e6 / N, >= 200).
 
     Raises
     ------
@@ -215,14 +235,21 @@ def run_case(
     area0 = None
     record0: dict = {}
     if write:
-        prepare_output(out, force=force, resume=resume, where=where)
+        _check_output_place(out, case.directory, where)
         if resume:
-            start, area0, record0 = _resume_point(case, out, where)
+            # Checked before anything on disk changes.
+            plan = _resume_plan(case, out, where) if (out / "curve.pvd").exists() else None
+            if plan is not None and plan.done is not None:
+                return RunResult(status="finished", reason="resumed-finished", message=plan.done,
+                                 steps=plan.start.step, wall_time=0.0, output_dir=out)
+        resume = prepare_output(out, force=force, resume=resume, where=where)
+        if resume:
+            start, area0, record0 = plan.start, plan.area0, plan.record
     series = SeriesWriter(out, resume=resume) if write else None
     history = HistoryWriter(out / "history.csv", HISTORY_COLUMNS, resume=resume) if write else None
     if write and start is not None:
-        series.truncate_after(start.t)
-        history.truncate_after(start.t)
+        series.truncate_after(plan.keep_until)
+        history.truncate_after(plan.keep_until)
     version = flow_version()
     started = _time.strftime("%Y-%m-%dT%H:%M:%S%z")
     wall0 = _time.perf_counter()
@@ -230,6 +257,7 @@ def run_case(
     progress = Progress(case.time.end, enabled=not quiet and sys.stderr.isatty())
     written = 0
     area0_box = [area0]
+    last_step = [start.step if start is not None else 0]
 
     def record(status: str, message: str, reason: str, steps: int, extra: dict | None = None):
         data = {"status": status, "reason": reason, "message": message, "steps": steps,
@@ -259,12 +287,15 @@ def run_case(
             if hook is not None:
                 hook(snapshot)
         if write:
+            # The history row first: after a kill between the two, resume drops a row that
+            # has no snapshot, whereas a snapshot without its row could not be repaired.
+            history.append(_history_row(snapshot, area0_box[0],
+                                        wall_before + _time.perf_counter() - wall0))
             point_data = {name: snapshot.fields[name] for name in case.fields}
             series.write(snapshot.t, snapshot.step, snapshot.x, point_data,
                          _field_data(snapshot, area0_box[0]))
-            history.append(_history_row(snapshot, area0_box[0],
-                                        wall_before + _time.perf_counter() - wall0))
             written += 1
+            last_step[0] = snapshot.step
         progress.update(snapshot.t, snapshot.step)
 
     def on_sample(j: int, snapshot: Snapshot) -> None:
@@ -278,18 +309,24 @@ def run_case(
 
     n = case.x0.shape[0]
     try:
-        result = evolve(case.x0, case.law, case.tangential, case.time, cadence=case.cadence,
+        # On resume the state is the last snapshot's polygon, bit for bit.
+        x_start = case.x0 if start is None else start.x
+        result = evolve(x_start, case.law, case.tangential, case.time, cadence=case.cadence,
                         on_output=on_output, sample_times=sample_times, on_sample=on_sample,
                         should_stop=stop, start=start, area0=area0,
-                        poll_steps=max(200, int(4e6 / n)))
+                        poll_steps=poll_steps or max(200, int(4e6 / n)))
     except BaseException as err:
         if write:
             status = "stopped" if isinstance(err, KeyboardInterrupt) else "failed"
-            record(status, f"interrupted by {type(err).__name__}: {err}", "error",
-                   -1 if start is None else start.step)
+            what = "a second interrupt" if isinstance(err, KeyboardInterrupt) else (
+                f"{type(err).__name__}: {err}")
+            record(status, f"interrupted by {what}; the last snapshot is at step {last_step[0]}",
+                   "error", last_step[0])
         raise
     finally:
         progress.close()
+        if history is not None:
+            history.close()
     values: dict = {}
     for m in measures:
         values.update(m.results())
@@ -302,8 +339,42 @@ def run_case(
                      result=result)
 
 
-def _resume_point(case: Case, out: Path, where: str) -> tuple[Snapshot, float, dict]:
-    """The last snapshot of an earlier run, as the start of ``--resume``."""
+@dataclass
+class _ResumePlan:
+    """Where ``--resume`` starts: the state, the snapshots kept, or why there is nothing to do."""
+
+    start: Snapshot
+    area0: float
+    record: dict
+    keep_until: float
+    done: str | None = None
+
+
+def _is_cadence_snapshot(case: Case, t: float, step: int, index: int) -> bool:
+    """Whether a snapshot is one the cadence asked for (not a final, stop or failure state).
+
+    The solver writes snapshot ``index`` at the first step with ``t >= index * every`` (or at
+    ``step = index * every_steps``); a stop, failure or end state written in between gets the
+    next index although its time has not come.
+    """
+    every, every_steps = case.cadence.every, case.cadence.every_steps
+    if index == 0:
+        return step == 0
+    if every:
+        return t >= index * every
+    if every_steps:
+        return step % every_steps == 0
+    return False
+
+
+def _resume_plan(case: Case, out: Path, where: str) -> _ResumePlan:
+    """The last snapshot of an earlier run, as the start of ``--resume``.
+
+    A cadence snapshot is kept and the run continues after it. A state written out of
+    cadence (the current state written at Ctrl-C / SIGTERM) is where the run continues, but
+    the snapshot itself is dropped and its output index handed back, so that the resumed
+    series has exactly the snapshots of an uninterrupted run.
+    """
     try:
         record0 = read_run_record(out / "run.json")
     except (FlowError, OSError, ValueError):
@@ -314,17 +385,48 @@ def _resume_point(case: Case, out: Path, where: str) -> tuple[Snapshot, float, d
                    if tuple(d[:2]) not in RESUMABLE_CHANGES]
         if changed:
             key = ".".join(str(p) for p in changed[0])
-            raise CaseError(where, key, ..., "differs from the run being resumed; only time.end "
-                            "and time.max_steps may change (use --force for a new run)")
+            old, new = _lookup(previous, changed[0]), _lookup(case.resolved, changed[0])
+            raise CaseError(where, key, new, f"differs from the run being resumed ({old!r}); "
+                            "only time.end and time.max_steps may change: pass the same --set "
+                            "options, or use --force for a new run")
     series = read_series(out / "curve.pvd")
     if len(series) == 0:
-        raise CaseError(where, "output", str(out), "has no snapshot to resume from")
+        raise CaseError(where, "output", str(out), "has no snapshot to resume from: run with "
+                        "--force to start again")
     i = len(series) - 1
-    x = series.points(i)
+    try:
+        x = series.points(i)
+        t, step = float(series.field(i, "time")), int(series.field(i, "step"))
+        dt, index = float(series.field(i, "dt")), int(series.field(i, "output_index"))
+        area0 = float(series.field(i, "area0"))
+    except FlowError as err:
+        raise CaseError(where, "output", str(out), f"cannot be resumed: {err}") from None
     if x.shape[0] != case.x0.shape[0]:
         raise CaseError(where, "curve.points", case.x0.shape[0],
                         f"differs from the {x.shape[0]} points of the run being resumed")
-    snapshot = Snapshot(t=float(series.field(i, "time")), step=int(series.field(i, "step")),
-                        dt=float(series.field(i, "dt")), index=int(series.field(i, "output_index")),
-                        x=np.ascontiguousarray(x), fields={}, length=0.0, area=0.0, omega=0.0)
-    return snapshot, float(series.field(i, "area0")), record0
+    keep_until = t
+    status, reason = record0.get("status"), record0.get("reason")
+    done = None
+    if status == "finished" and not (
+            (reason == "end" and case.time.end > t)
+            or (reason == "max-steps" and case.time.max_steps > step)):
+        done = (f"nothing to resume: the run in {out} already finished ({record0.get('message')}"
+                "); raise time.end to continue it, or use --force for a new run")
+    elif status == "failed":
+        raise CaseError(where, "output", str(out), f"holds a run that failed "
+                        f"({record0.get('message')}): resuming would fail again; change the "
+                        "case and use --force")
+    elif not _is_cadence_snapshot(case, t, step, index) and i > 0:
+        keep_until = float(series.times[i - 1])
+        index -= 1
+    snapshot = Snapshot(t=t, step=step, dt=dt, index=index, x=np.ascontiguousarray(x),
+                        fields={}, length=0.0, area=0.0, omega=0.0)
+    return _ResumePlan(snapshot, area0, record0, keep_until, done)
+
+
+def _lookup(document: Any, path: tuple) -> Any:
+    for part in path:
+        if not isinstance(document, dict):
+            return None
+        document = document.get(part)
+    return document

@@ -157,12 +157,13 @@ class _Compiled:
         self.wk = scheme.make_work(n)
         self.img = np.ascontiguousarray(law.image, dtype=float)
         self.box = np.ascontiguousarray(law.box, dtype=float)
+        # Fixed scalar types: each new type combination would be a new compiled signature.
+        self.tangential_args = (int(tangential.mode), float(tangential.kappa1),
+                                float(tangential.kappa2))
 
     def velocities(self, x: FloatArray):
         m = self.module
-        return m.compute_velocities(
-            x, self.wk, m.law_w, m.law_f, m.shape_phi, m.shape_dphi, self.img, self.box,
-            self.tangential.mode, self.tangential.kappa1, self.tangential.kappa2)
+        return m.compute_velocities(x, self.wk, self.img, self.box, *self.tangential_args)
 
 
 def _fields(compiled: _Compiled, x: FloatArray, computed: bool, omega: float | None = None):
@@ -346,10 +347,10 @@ def evolve(
             budget = poll_steps
             limit = "poll"
         status_code = m.advance(
-            x, x_prev, compiled.wk, state, target, land, max(budget, 0), dt_fixed, tc.lam,
-            tangential.mode, tangential.kappa1, tangential.kappa2,
-            m.law_w, m.law_f, m.shape_phi, m.shape_dphi, compiled.img, compiled.box,
-            area0, tc.stop_area_ratio, tc.stop_stationary, tc.collapse_ratio, tc.min_step)
+            x, x_prev, compiled.wk, state, float(target), bool(land), int(max(budget, 0)),
+            dt_fixed, float(tc.lam), *compiled.tangential_args, compiled.img, compiled.box,
+            float(area0), float(tc.stop_area_ratio), float(tc.stop_stationary),
+            float(tc.collapse_ratio), float(tc.min_step))
         t = float(state[scheme.S_T])
         step = int(state[scheme.S_STEP])
         if status_code < 0:
@@ -378,6 +379,9 @@ def evolve(
             break
         if t >= next_output_time(index) or (status_code == scheme.MAX_STEPS and limit == "output"):
             index += 1
+            # A step longer than `every` passes several output times: one snapshot for all.
+            while t >= next_output_time(index):
+                index += 1
             emit(make_snapshot())
         if should_stop is not None and should_stop():
             reason = "user"

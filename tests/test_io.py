@@ -544,7 +544,7 @@ def test_history_readable_by_pandas(tmp_path):
     with HistoryWriter(path, COLUMNS) as history:
         for row in history_rows(3):
             history.append(row)
-    frame = pandas.read_csv(path, float_precision="round_trip")
+    frame = pandas.read_csv(path)
     assert list(frame.columns) == COLUMNS
     assert frame["time"].tolist() == TIMES[:3]
     assert frame["step"].tolist() == [0, 3, 6]

@@ -40,3 +40,20 @@ def test_the_case_in_the_first_command_exists():
     install_run = fenced_blocks()[0]
     case = re.search(r"flow run (cases/[\w.-]+)", install_run).group(1)
     assert (ROOT / case / "case.yaml").exists()
+
+
+def python_blocks() -> list[str]:
+    return re.findall(r"^```python\n(.*?)^```", README, flags=re.S | re.M)
+
+
+def test_python_examples_run(tmp_path, monkeypatch):
+    """Every ```python block of the README runs (in a copy of the cases it names)."""
+    import shutil
+
+    for case in set(re.findall(r"cases/[\w.-]+", "".join(python_blocks()))):
+        shutil.copytree(ROOT / case, tmp_path / case, ignore=shutil.ignore_patterns("output*"))
+    monkeypatch.chdir(tmp_path)
+    blocks = python_blocks()
+    assert len(blocks) >= 2
+    for block in blocks:
+        exec(compile(block, "README.md", "exec"), {"__name__": "__readme__"})

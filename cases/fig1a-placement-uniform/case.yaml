@@ -1,0 +1,18 @@
+# Fig. 1a of Sevcovic & Yazaki (2011): 12 grid points on the 3:1 ellipse,
+# placed so that the relative local length r_phi is 1 for
+# eps = 0: the smoothed shape function is then phi = 1, and r_phi = 1 means
+# equal arc lengths between consecutive points.
+# A static case: time.end = 0 writes the initial polygon as the only snapshot.
+name: fig1a-placement-uniform
+curve:
+  type: ellipse
+  a: 3                      # x(l) = (3 cos 2 pi l, sin 2 pi l), axes ratio 3 : 1
+  b: 1
+  points: 12                # N
+  placement: shape-function # solve r_phi = 1 for the positions (Section 3, Example 4)
+  placement_shape: smoothed
+  placement_epsilon: 0.0
+velocity:
+  law: curvature            # irrelevant: nothing moves
+time:
+  end: 0                    # no evolution, one snapshot at t = 0
