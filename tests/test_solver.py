@@ -341,3 +341,18 @@ def test_table6_abs_beats_uniform(table6, q, which):
     msg = f"Table 6 rows (q x (L, A)):\nuniform\n{table6['uniform']}\nabs\n{table6['abs']}"
     assert np.all(np.isfinite(table6["uniform"])), msg
     assert crystalline < uniform, msg
+
+
+@pytest.mark.parametrize("step", [0.01, 0.001])
+def test_a_step_longer_than_the_cadence_gives_one_snapshot(step):
+    """Output times are the first steps reaching n * every; a long step passes several n."""
+    from flow.solver import Cadence
+
+    times = []
+    evolve(exact.circle(32, 1.0), curvature(), Tangential("none"),
+           TimeControl(step=step, end=0.05), cadence=Cadence(every=0.001),
+           on_output=lambda s: times.append(s.t))
+    assert np.all(np.diff(times) > 0)
+    assert times[0] == 0.0 and times[-1] == pytest.approx(0.05)
+    # Every discrete time (0, step, 2 step, ..) reaches a new multiple of 0.001: one each.
+    assert len(times) == round(0.05 / step) + 1

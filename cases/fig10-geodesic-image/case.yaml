@@ -29,7 +29,4 @@ time:
   stop_stationary: 1.0e-5   # delta
   end: 20                   # safety cap
 output:
-  # The caption's tau-hat = 0.001 (every: 0.001) crashes the current solver when an
-  # adaptive step is longer than tau-hat (a duplicate snapshot time, see README.md):
-  # a snapshot every 10 steps instead.
-  every_steps: 10
+  every: 0.001              # tau-hat
