@@ -220,6 +220,7 @@ class Case:
     cadence: Cadence
     fields: tuple[str, ...]
     output_dir: Path
+    reoriented: bool = False
 
     @property
     def directory(self) -> Path:
@@ -969,6 +970,8 @@ def build_case(document: Any, file: Path, where: str, *, output: str | Path | No
             else:
                 curve["points"] = int(x.shape[0])
         x0 = _usable_polygon(x, where, key, value)
+        # A clockwise input is reversed (keeping its first vertex); the run reports it.
+        reoriented = bool(not np.allclose(x0, x))
     except ExpressionError as err:
         raise _error(where, "curve", ..., str(err)) from None
     except FlowError as err:
@@ -985,7 +988,8 @@ def build_case(document: Any, file: Path, where: str, *, output: str | Path | No
         output_dir = Path(output).resolve()
     cadence = Cadence(every=out["every"], every_steps=out["every_steps"])
     return Case(file=file, resolved=resolved, x0=x0, law=law, tangential=tangential, time=time,
-                cadence=cadence, fields=tuple(out["fields"]), output_dir=output_dir)
+                cadence=cadence, fields=tuple(out["fields"]), output_dir=output_dir,
+                reoriented=reoriented)
 
 
 def starter_case() -> str:

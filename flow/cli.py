@@ -82,6 +82,9 @@ def _run(args, stop: _StopFlag) -> int:
     stop.install()
     result = run_case(args.case, args.set, output=args.output, force=args.force,
                       resume=args.resume, quiet=args.quiet, should_stop=stop)
+    if result.reoriented:
+        print("note: the initial curve was clockwise; it was reversed to counter-clockwise "
+              "(the first vertex kept)", file=sys.stderr)
     stream = sys.stdout if result.status == "finished" else sys.stderr
     print(f"{result.status}: {result.message} ({result.snapshots} snapshots in "
           f"{result.output_dir}, {result.wall_time:.1f} s)", file=stream)

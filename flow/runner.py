@@ -72,6 +72,7 @@ class RunResult:
     snapshots: int = 0
     measures: dict = field(default_factory=dict)
     result: EvolveResult | None = None
+    reoriented: bool = False
 
 
 def flow_version() -> str:
@@ -332,11 +333,11 @@ def run_case(
         values.update(m.results())
     if write:
         record(result.status, result.message, result.reason, result.steps,
-               {"oriented_input": result.oriented})
+               {"reoriented_input": case.reoriented})
     return RunResult(status=result.status, reason=result.reason, message=result.message,
                      steps=result.steps, wall_time=_time.perf_counter() - wall0,
                      output_dir=out if write else None, snapshots=written, measures=values,
-                     result=result)
+                     result=result, reoriented=case.reoriented)
 
 
 @dataclass

@@ -104,3 +104,20 @@ def test_refuses_to_delete_a_foreign_directory(tmp_path):
     with pytest.raises(CaseError, match="does not look like a flow output; refusing to delete"):
         run_case(case, force=True)
     assert (case / "output" / "thesis.tex").read_text() == "precious"
+
+
+def test_a_clockwise_curve_is_reversed_and_reported(tmp_path):
+    text = ("curve: {type: parametric, x1: 'cos(2*pi*u)', x2: '-sin(2*pi*u)', points: 24}\n"
+            "velocity: {law: curvature}\ntangential: {kind: none}\n"
+            "time: {step: 0.001, end: 0.01}\noutput: {every: 0.005}\n")
+    case = make(tmp_path, text=text)
+    result = run_case(case, quiet=True)
+    assert result.reoriented
+    assert json.loads((case / "output" / "run.json").read_text())["reoriented_input"] is True
+    series = read_series(case)
+    x = series.points(0)
+    area = 0.5 * np.sum(np.roll(x[:, 0], 1) * x[:, 1] - x[:, 0] * np.roll(x[:, 1], 1))
+    assert area > 0
+    # The curve shrinks as the counter-clockwise circle would: radius sqrt(1 - 2 t).
+    r_end = np.hypot(*series.points(-1).T).mean()
+    assert abs(r_end - np.sqrt(1 - 2 * 0.01)) < 2e-3
