@@ -873,6 +873,16 @@ def build_tangential(tangential: dict, where: str) -> Tangential:
     shape = shape_function(tangential["shape"], epsilon=tangential["epsilon"],
                            p=tangential["p"], phi=tangential.get("phi"),
                            where=f"{where}: tangential.phi")
+    if tangential["shape"] == "expression":
+        # Definition 1: phi is even, positive for k != 0 and nondecreasing for k > 0.
+        k = np.concatenate([-np.logspace(3, -3, 61), np.logspace(-3, 3, 61)])
+        with np.errstate(all="ignore"):
+            values = np.broadcast_to(np.asarray(shape.phi.evaluate(k=k), dtype=float), k.shape)
+        bad = ~(np.isfinite(values) & (values > 0))
+        if bad.any():
+            raise _error(where, "tangential.phi", tangential["phi"],
+                         f"must be a finite positive shape function of k (Definition 1), but "
+                         f"phi({k[bad][0]:.3g}) = {values[bad][0]:.3g}")
     return Tangential(kind, shape, tangential["kappa1"], tangential["kappa2"])
 
 

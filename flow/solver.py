@@ -230,8 +230,9 @@ def _failure_message(reason: str, info: float, step: int, t: float, r_min: float
     when = f"at step {step}, t = {t:.6g}"
     if reason == "nonfinite":
         where = f" at vertex {int(info)}" if info >= 0 else ""
-        return (f"non-finite values{where} {when}: reduce time.step, or enable tangential "
-                f"redistribution")
+        return (f"non-finite values{where} {when}: reduce time.step or enable tangential "
+                f"redistribution; on a non-convex curve use a shape function with phi(0) > 0 "
+                f"(e.g. smoothed with epsilon < 1)")
     if reason == "collapse":
         return (f"edge {int(info)} collapsed (r = {r_min:.3g}) {when}: reduce time.step or "
                 f"enable redistribution")

@@ -520,3 +520,15 @@ def test_audit_hook_sees_code_execution():
         AUDIT.armed = False
     assert [e for e, _ in AUDIT.events] == ["exec"]
 
+
+
+@pytest.mark.parametrize("phi, shown", [("-1", "phi(-1e+03) = -1"), ("k", "phi(-1e+03) = -1e+03"),
+                                        ("1/k", "phi(")])
+def test_a_shape_function_must_be_positive(tmp_path, phi, shown):
+    from flow.case import build_case
+
+    document = {"curve": {"type": "circle", "points": 16}, "velocity": {"law": "curvature"},
+                "tangential": {"shape": "expression", "phi": phi}, "time": {"end": 0.01}}
+    with pytest.raises(CaseError, match=r"tangential.phi = .*must be a finite positive shape "
+                                        r"function of k \(Definition 1\), but " + re.escape(shown)):
+        build_case(document, tmp_path / "case.yaml", "c/case.yaml")

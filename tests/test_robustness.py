@@ -190,8 +190,9 @@ BREAKDOWNS = {
     "nonfinite": ("curve: {type: fig3-left, points: 32}\n"
                   "velocity: {law: anisotropic, w: 'log(k)'}\n"
                   "time: {end: 0.01}\noutput: {every: 0.001}\n",
-                  r"non-finite values at vertex \d+ at step 0, t = 0: reduce time.step, or "
-                  r"enable tangential redistribution"),
+                  r"non-finite values at vertex \d+ at step 0, t = 0: reduce time.step or "
+                  r"enable tangential redistribution; on a non-convex curve use a shape "
+                  r"function with phi\(0\) > 0 \(e.g. smoothed with epsilon < 1\)"),
     "collapse": ("curve: {type: fig3-right, points: 200}\ntangential: {kind: none}\n"
                  "time: {end: 0.5, step: 1.0e-6}\noutput: {every: 0.01}\n",
                  r"edge \d+ collapsed \(r = [\d.e+-]+\) at step \d+, t = [\d.e-]+: reduce "
