@@ -123,38 +123,108 @@ def solve_cyclic_tridiagonal(lower, diag, upper, rhs1, rhs2, out1, out2, work_c,
 
 
 @njit(cache=True, error_model="numpy")
-def find_self_intersection(x):
-    """Return ``(i, j)`` of two non-adjacent edges that intersect, or ``(-1, -1)``.
+def _edges_cross(x, i, j):
+    """True if edge ``i`` (``x[i-1]`` to ``x[i]``) and edge ``j`` touch or cross."""
+    n = x.shape[0]
+    ia = i - 1 if i > 0 else n - 1
+    jb = j - 1 if j > 0 else n - 1
+    ax0, ay0, ax1, ay1 = x[ia, 0], x[ia, 1], x[i, 0], x[i, 1]
+    bx0, by0, bx1, by1 = x[jb, 0], x[jb, 1], x[j, 0], x[j, 1]
+    if max(bx0, bx1) < min(ax0, ax1) or min(bx0, bx1) > max(ax0, ax1):
+        return False
+    if max(by0, by1) < min(ay0, ay1) or min(by0, by1) > max(ay0, ay1):
+        return False
+    d1 = (bx1 - bx0) * (ay0 - by0) - (by1 - by0) * (ax0 - bx0)
+    d2 = (bx1 - bx0) * (ay1 - by0) - (by1 - by0) * (ax1 - bx0)
+    d3 = (ax1 - ax0) * (by0 - ay0) - (ay1 - ay0) * (bx0 - ax0)
+    d4 = (ax1 - ax0) * (by1 - ay0) - (ay1 - ay0) * (bx1 - ax0)
+    # Collinear overlapping edges have d1 = d2 = 0 and overlapping boxes: they touch.
+    return (((d1 > 0.0) != (d2 > 0.0) or d1 == 0.0 or d2 == 0.0)
+            and ((d3 > 0.0) != (d4 > 0.0) or d3 == 0.0 or d4 == 0.0))
 
-    Edge ``i`` joins ``x[i-1]`` and ``x[i]``. O(N^2) with a bounding-box reject.
-    """
+
+@njit(cache=True, error_model="numpy")
+def _adjacent(i, j, n):
+    return j == i + 1 or i == j + 1 or (i == 0 and j == n - 1) or (j == 0 and i == n - 1)
+
+
+@njit(cache=True, error_model="numpy")
+def find_self_intersection_brute(x):
+    """:func:`find_self_intersection` by testing all pairs, O(N^2): the reference for tests."""
     n = x.shape[0]
     for i in range(n):
-        ia = i - 1 if i > 0 else n - 1
-        ax0, ay0, ax1, ay1 = x[ia, 0], x[ia, 1], x[i, 0], x[i, 1]
-        axmin, axmax = min(ax0, ax1), max(ax0, ax1)
-        aymin, aymax = min(ay0, ay1), max(ay0, ay1)
         for j in range(i + 2, n):
-            if i == 0 and j == n - 1:
-                continue
-            jb = j - 1
-            bx0, by0, bx1, by1 = x[jb, 0], x[jb, 1], x[j, 0], x[j, 1]
-            if max(bx0, bx1) < axmin or min(bx0, bx1) > axmax:
-                continue
-            if max(by0, by1) < aymin or min(by0, by1) > aymax:
-                continue
-            d1 = (bx1 - bx0) * (ay0 - by0) - (by1 - by0) * (ax0 - bx0)
-            d2 = (bx1 - bx0) * (ay1 - by0) - (by1 - by0) * (ax1 - bx0)
-            d3 = (ax1 - ax0) * (by0 - ay0) - (ay1 - ay0) * (bx0 - ax0)
-            d4 = (ax1 - ax0) * (by1 - ay0) - (ay1 - ay0) * (bx1 - ax0)
-            if ((d1 > 0.0) != (d2 > 0.0) or d1 == 0.0 or d2 == 0.0) and (
-                (d3 > 0.0) != (d4 > 0.0) or d3 == 0.0 or d4 == 0.0
-            ):
-                if d1 == 0.0 and d2 == 0.0:
-                    # Collinear: overlap only if the projections overlap (boxes already do).
-                    return i, j
+            if not _adjacent(i, j, n) and _edges_cross(x, i, j):
                 return i, j
     return -1, -1
+
+
+@njit(cache=True, error_model="numpy")
+def find_self_intersection(x):
+    """Return ``(i, j)``, ``i < j``, of two non-adjacent edges that touch or cross, or ``(-1, -1)``.
+
+    Edge ``i`` joins ``x[i-1]`` and ``x[i]``. Each edge is entered in the cells of a uniform
+    grid (cell size about twice the mean edge length) that its bounding box covers, and only
+    edges sharing a cell are tested: O(N) for a curve with comparable edge lengths, where the
+    all-pairs test costs O(N^2) (seconds at N = 10^5). The smallest such pair is returned.
+    """
+    n = x.shape[0]
+    if n < 64:
+        return find_self_intersection_brute(x)
+    x1min, x1max, x2min, x2max = x[0, 0], x[0, 0], x[0, 1], x[0, 1]
+    length = 0.0
+    for i in range(n):
+        x1min = min(x1min, x[i, 0])
+        x1max = max(x1max, x[i, 0])
+        x2min = min(x2min, x[i, 1])
+        x2max = max(x2max, x[i, 1])
+        j = i - 1 if i > 0 else n - 1
+        length += math.hypot(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1])
+    h = 2.0 * length / n
+    w1 = x1max - x1min
+    w2 = x2max - x2min
+    # At most about 4 N cells.
+    while (w1 / h + 1.0) * (w2 / h + 1.0) > 4.0 * n:
+        h *= 1.5
+    g1 = int(w1 / h) + 1
+    g2 = int(w2 / h) + 1
+    counts = np.zeros(g1 * g2 + 1, dtype=np.int64)
+    lo1 = np.empty(n, dtype=np.int64)
+    hi1 = np.empty(n, dtype=np.int64)
+    lo2 = np.empty(n, dtype=np.int64)
+    hi2 = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        j = i - 1 if i > 0 else n - 1
+        lo1[i] = min(int((min(x[i, 0], x[j, 0]) - x1min) / h), g1 - 1)
+        hi1[i] = min(int((max(x[i, 0], x[j, 0]) - x1min) / h), g1 - 1)
+        lo2[i] = min(int((min(x[i, 1], x[j, 1]) - x2min) / h), g2 - 1)
+        hi2[i] = min(int((max(x[i, 1], x[j, 1]) - x2min) / h), g2 - 1)
+        for c1 in range(lo1[i], hi1[i] + 1):
+            for c2 in range(lo2[i], hi2[i] + 1):
+                counts[c2 * g1 + c1 + 1] += 1
+    for c in range(1, counts.size):
+        counts[c] += counts[c - 1]
+    cells = np.empty(counts[-1], dtype=np.int64)
+    fill = counts[:-1].copy()
+    for i in range(n):
+        for c1 in range(lo1[i], hi1[i] + 1):
+            for c2 in range(lo2[i], hi2[i] + 1):
+                c = c2 * g1 + c1
+                cells[fill[c]] = i
+                fill[c] += 1
+    best_i, best_j = -1, -1
+    for c in range(g1 * g2):
+        for a in range(counts[c], counts[c + 1]):
+            for b in range(a + 1, counts[c + 1]):
+                i = min(cells[a], cells[b])
+                j = max(cells[a], cells[b])
+                if _adjacent(i, j, n):
+                    continue
+                if best_i >= 0 and (i > best_i or (i == best_i and j >= best_j)):
+                    continue
+                if _edges_cross(x, i, j):
+                    best_i, best_j = i, j
+    return best_i, best_j
 
 
 @njit(cache=True, error_model="numpy")

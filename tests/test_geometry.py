@@ -166,3 +166,22 @@ def test_prepare_polygon_refuses_self_intersection(x):
 def test_prepare_polygon_can_skip_the_intersection_check():
     x, _ = geo.prepare_polygon(pentagram(), check_intersection=False)
     assert x.shape == (5, 2)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_grid_intersection_search_agrees_with_all_pairs(seed):
+    """The O(N) grid search finds the same (smallest) crossing pair as the O(N^2) test."""
+    from flow.kernels import find_self_intersection, find_self_intersection_brute
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(64, 600))
+    simple = seed % 2 == 0
+    if simple:  # star-shaped about the origin (angles sorted): never crosses itself
+        t = np.sort(rng.random(n)) * 2 * np.pi
+        r = 1 + 1.5 * rng.random(n)
+        x = np.stack([r * np.cos(t), r * np.sin(t)], axis=1)
+    else:  # random points in a square: crossings everywhere
+        x = rng.random((n, 2))
+    found = find_self_intersection(x)
+    assert found == find_self_intersection_brute(x)
+    assert (found == (-1, -1)) == simple
