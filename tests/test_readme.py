@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 from flow.reference import BEGIN, END, case_reference_markdown
@@ -28,12 +26,10 @@ def test_first_two_blocks_are_one_command_each_and_ci_runs_them():
     install_run, install_test = fenced_blocks()[:2]
     assert "\n" not in install_run and "flow run cases/" in install_run
     assert "\n" not in install_test and "pytest" in install_test
-    script = (ROOT / ".ci" / "run").read_text()
-    assert "readme_commands.py 1" in script and "readme_commands.py 2" in script
-    printed = [subprocess.run([sys.executable, str(ROOT / ".ci" / "readme_commands.py"), str(i)],
-                              capture_output=True, text=True, check=True).stdout.strip()
-               for i in (1, 2)]
-    assert printed == [install_run, install_test]
+    ci_lines = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()
+                if line.strip() and not line.lstrip().startswith("#")]
+    # The last two commands of the CI script are the README's, to the letter.
+    assert ci_lines[-2:] == [install_run, install_test]
 
 
 def test_the_case_in_the_first_command_exists():
