@@ -18,7 +18,7 @@ __version__ = "0.1.0"
 
 from flow import exact, laws, tangential  # noqa: E402
 from flow.case import load_case  # noqa: E402
-from flow.errors import CaseError, ExpressionError, FlowError, GeometryError, SchemeBreakdown  # noqa: E402
+from flow.errors import CaseError, ExpressionError, FlowError, GeometryError  # noqa: E402
 from flow.io import read_history, read_run_record, read_series  # noqa: E402
 from flow.runner import RunResult, run_case  # noqa: E402
 from flow.solver import Cadence, EvolveResult, Snapshot, TimeControl, evaluate_fields, evolve  # noqa: E402
@@ -31,7 +31,6 @@ __all__ = [
     "FlowError",
     "GeometryError",
     "RunResult",
-    "SchemeBreakdown",
     "Snapshot",
     "TimeControl",
     "__version__",

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from flow import exact, laws
+from flow import laws
 from flow.errors import CaseError, ExpressionError, FlowError, GeometryError
 from flow.expr import parse_expression
 from flow.geometry import prepare_polygon

@@ -49,6 +49,3 @@ class CaseError(FlowError, ValueError):
             return f"{where}{self.key}: {self.rule}"
         return f"{where}{self.rule}"
 
-
-class SchemeBreakdown(FlowError, RuntimeError):
-    """The numerical evolution broke down (non-finite values, a collapsed edge, a self-intersection)."""

@@ -262,7 +262,3 @@ def sample_image(img, box, channel, x1, x2):
     v11 = img[channel, i1, j1]
     return (1.0 - sy) * ((1.0 - sx) * v00 + sx * v01) + sy * ((1.0 - sx) * v10 + sx * v11)
 
-
-def empty_image() -> np.ndarray:
-    """The placeholder image passed to laws that do not sample one."""
-    return np.zeros((1, 2, 2))

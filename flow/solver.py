@@ -18,8 +18,6 @@ import numpy.typing as npt
 
 from flow import scheme
 from flow.codegen import compile_functions
-from flow.errors import FlowError
-from flow.expr import parse_expression
 from flow.geometry import prepare_polygon
 from flow.kernels import find_self_intersection
 from flow.laws import NormalVelocity
@@ -136,17 +134,6 @@ class EvolveResult:
     extras: dict = field(default_factory=dict)
 
 
-def step_from_formula(step: float | str, n: int) -> float:
-    """A fixed time step given as a number or a formula in ``N`` (e.g. ``'0.1 * N**-2'``)."""
-    if isinstance(step, str):
-        value = float(parse_expression(step, ("N",), where="time.step").evaluate(N=float(n)))
-    else:
-        value = float(step)
-    if not (value > 0.0 and math.isfinite(value)):
-        raise FlowError(f"time.step = {step!r} gives {value!r} for N = {n}: must be > 0")
-    return value
-
-
 class _Compiled:
     """The compiled law/shape functions and the work arrays of one run."""
 
@@ -169,7 +156,7 @@ class _Compiled:
 def _fields(compiled: _Compiled, x: FloatArray, computed: bool, omega: float | None = None):
     """Vertex and edge arrays of ``x``; ``computed`` says ``wk`` already holds them."""
     if not computed:
-        length, area, _, _, omega, _ = compiled.velocities(x)
+        omega = compiled.velocities(x)[4]
     wk = compiled.wk
     n = x.shape[0]
     r = wk[scheme.R].copy()
@@ -177,7 +164,6 @@ def _fields(compiled: _Compiled, x: FloatArray, computed: bool, omega: float | N
     k = wk[scheme.K].copy()
     k_dual = wk[scheme.K_DUAL].copy()
     nu_dual = wk[scheme.NU_DUAL].copy()
-    length = float(r.sum())
     phi = compiled.tangential.shape
     phi_edges = phi(k)
     phi_vertices = phi(k_dual)
