@@ -7,7 +7,7 @@ import pytest
 
 from flow import exact
 from flow.kernels import solve_cyclic_tridiagonal
-from flow.laws import curvature
+from flow.laws import affine, curvature
 from flow.solver import evaluate_fields
 from flow.tangential import Tangential, curvature_adjusted
 
@@ -108,3 +108,43 @@ def test_uniform_tangential_velocity_solves_the_discrete_equation():
     expected = (k * beta - mean_kbeta) * r + s.omega * (s.length / n - r)
     np.testing.assert_allclose(alpha - np.roll(alpha, 1), expected, atol=1e-11)
     assert np.max(np.abs(expected)) > 0.1
+
+
+@pytest.mark.parametrize("law", [curvature(), affine()], ids=["curvature", "affine"])
+def test_crystalline_velocity_is_the_adjusted_one_with_abs_k_and_no_relaxation(law):
+    """Example 3: phi = |k| and omega = 0 turn (3.3)-(3.4) into alpha = -d_s beta / k.
+
+    Discretely, psi_i = -r_i (d_s d_s* beta)_i telescopes, so phi(k*_i) alpha_i is exactly
+    -(beta_{i+1} - beta_i) / r*_i: the crystalline branch of the kernel must agree.
+    """
+    x = exact.ellipse(48, 3.0, 1.0)
+    adjusted = evaluate_fields(x, law, curvature_adjusted("abs", 0.0, 0.0))
+    crystalline = evaluate_fields(x, law, Tangential("crystalline"))
+    a = crystalline.fields["tangential_velocity"]
+    assert np.max(np.abs(a)) > 0.1
+    np.testing.assert_allclose(adjusted.fields["tangential_velocity"], a, atol=1e-10)
+    beta = crystalline.fields["edge_normal_velocity"]
+    r = crystalline.fields["edge_length"]
+    r_dual = 0.5 * (r + np.roll(r, -1))
+    expected = -(np.roll(beta, -1) - beta) / (r_dual * crystalline.fields["curvature"])
+    np.testing.assert_allclose(a, expected, rtol=1e-12)
+
+
+def test_adaptive_step_is_formula_5_1():
+    """tau = r_min / (4 (1 + lambda)) (w*_max / r_min + |alpha|_max / 2)^-1 for the first step."""
+    from flow.solver import TimeControl, evolve
+
+    x = exact.ellipse(40, 3.0, 1.0)
+    tangential = curvature_adjusted("smoothed", 100.0, 100.0, epsilon=0.5)
+    law = affine()
+    s = evaluate_fields(x, law, tangential)
+    k_dual = s.fields["curvature"]
+    w_max = np.max(np.abs(k_dual) ** (-2.0 / 3.0))
+    r_min = s.fields["edge_length"].min()
+    a_max = np.abs(s.fields["tangential_velocity"]).max()
+    lam = 0.5
+    expected = r_min / (4 * (1 + lam)) / (w_max / r_min + a_max / 2)
+    result = evolve(x, law, tangential, TimeControl(step=None, lam=lam, max_steps=1))
+    assert result.steps == 1
+    assert result.final.dt == pytest.approx(expected, rel=1e-12)
+    assert result.final.t == pytest.approx(expected, rel=1e-12)
