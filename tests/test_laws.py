@@ -143,10 +143,19 @@ def test_make_law_by_name():
         laws.make_law("curvatur")
 
 
+def _disc_image(n: int = 120) -> np.ndarray:
+    """A bright disc of radius 0.8 on [-1.5, 1.5]^2, smooth edges (row 0 on top)."""
+    c = (np.arange(n) + 0.5) / n * 3.0 - 1.5
+    x1, x2 = np.meshgrid(c, c[::-1])
+    return 0.5 * (1 - np.tanh((np.hypot(x1, x2) - 0.8) / 0.1))
+
+
 @pytest.mark.parametrize("law", [
     laws.forced("1 - 0.7*cos(6*nu)", "sin(nu)"),
     laws.position(force="nakamura-ellipse"),
-], ids=["forced", "position"])
+    laws.geodesic(_disc_image(), [-1.5, 1.5, -1.5, 1.5], smoothing=0.05),
+    laws.sharp_image(_disc_image(), [-1.5, 1.5, -1.5, 1.5], 30.0, -30.0),
+], ids=["forced", "position", "geodesic", "sharp-image"])
 def test_compiled_law_agrees_with_numpy(law):
     """The time loop evaluates beta on edges at the midpoint with the edge angle and curvature."""
     x = exact.ellipse(30, 1.2, 0.7) + np.array([0.1, -0.05])
