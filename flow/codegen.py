@@ -8,7 +8,8 @@ there. Because the module is importable by name and self-contained, numba's
 ``cache=True`` works for it: a later process with the same law starts without
 compiling, and a change of the scheme's source gives a new module.
 
-The cache directory is ``$FLOW_CACHE_DIR`` or ``~/.cache/flow``.
+The cache directory is ``$FLOW_CACHE_DIR/kernels`` or ``~/.cache/flow/kernels`` (a
+per-user temporary directory when the home directory is not writable).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import inspect
 import os
 import re
 import sys
+import tempfile
 import threading
 from pathlib import Path
 from types import ModuleType
@@ -91,9 +93,15 @@ def _loop_source() -> str:
 def cache_dir() -> Path:
     """The directory of generated kernel modules (created on demand)."""
     root = os.environ.get("FLOW_CACHE_DIR")
-    path = Path(root) if root else Path.home() / ".cache" / "flow"
-    path = path / "kernels"
-    path.mkdir(parents=True, exist_ok=True)
+    path = (Path(root) if root else Path.home() / ".cache" / "flow") / "kernels"
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        if root:
+            raise
+        # No writable home (some CI and container setups): a per-user temporary directory.
+        path = Path(tempfile.gettempdir()) / f"flow-kernels-{os.getuid()}"
+        path.mkdir(parents=True, exist_ok=True)
     return path
 
 
