@@ -381,7 +381,9 @@ def test_kill_9_while_writing_leaves_a_readable_series(tmp_path, snapshots_befor
     )
     try:
         deadline = clock.monotonic() + 60
-        while len(list(output.glob("curve_*.vtp"))) < snapshots_before_kill:
+        # From the first snapshot on (before it there is no series yet).
+        while (len(list(output.glob("curve_*.vtp"))) < snapshots_before_kill
+               or not (output / "curve.pvd").exists()):
             assert process.poll() is None, process.stderr.read().decode()
             assert clock.monotonic() < deadline, "the writer made no progress"
             clock.sleep(0.005)
