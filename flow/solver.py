@@ -18,7 +18,7 @@ import numpy.typing as npt
 
 from flow import scheme
 from flow.codegen import compile_functions
-from flow.geometry import prepare_polygon
+from flow.geometry import compute_area, prepare_polygon
 from flow.kernels import find_self_intersection
 from flow.laws import NormalVelocity
 from flow.tangential import Tangential
@@ -188,7 +188,7 @@ def _fields(compiled: _Compiled, x: FloatArray, computed: bool, omega: float | N
 
 def _snapshot(compiled, x, t, step, dt, index, computed, omega=None) -> Snapshot:
     fields, omega = _fields(compiled, x, computed, omega)
-    area = 0.5 * float(np.sum(np.roll(x[:, 0], 1) * x[:, 1] - x[:, 0] * np.roll(x[:, 1], 1)))
+    area = compute_area(x)
     return Snapshot(t=t, step=step, dt=dt, index=index, x=x.copy(), fields=fields,
                     length=float(fields["edge_length"].sum()), area=area, omega=omega)
 
@@ -297,7 +297,7 @@ def evolve(
     state[scheme.S_STEP] = step
     state[scheme.S_DT] = dt
     if area0 is None:
-        area0 = 0.5 * float(np.sum(np.roll(x[:, 0], 1) * x[:, 1] - x[:, 0] * np.roll(x[:, 1], 1)))
+        area0 = compute_area(x)
     next_sample = int(np.searchsorted(samples, t, side="right")) if start is not None else 0
 
     def next_output_time(i: int) -> float:
