@@ -26,7 +26,7 @@ import json
 import math
 import os
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -273,6 +273,22 @@ def save_figure(fig, out: str | os.PathLike[str], *, axes: Mapping[str, Any] = (
         write_axes_json(fig, dict(axes), axes_json)
     plt.close(fig)
     return path
+
+
+def run_figure(args, build: Callable[[], tuple[Path, Any, Mapping[str, Any]]]) -> int:
+    """The end of every figure script's ``main``: build, save, print the file name.
+
+    ``build()`` returns ``(out, fig, axes)``; an input error it raises (:data:`ERRORS`) becomes
+    one line on stderr and exit code 2. ``args.axes_json`` is honoured as in :func:`save_figure`.
+    """
+    use_agg()
+    try:
+        out, fig, axes = build()
+    except ERRORS as err:
+        fail(str(err).strip("'\""))
+    save_figure(fig, out, axes=axes, axes_json=args.axes_json)
+    print(out)
+    return 0
 
 
 def axes_geometry(fig, axes: Mapping[str, Any]) -> dict[str, Any]:

@@ -198,19 +198,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--order", type=float, default=2.0, help="slope of the guides (2)")
     parser.add_argument("--title", help="figure title")
     args = parser.parse_args(argv)
-    common.use_agg()
-    try:
+
+    def build():
         path = results_path(args.case)
         out = Path(args.out) if args.out else path.parent / f"eoc_{args.measure}.png"
         fig, axes, table = eoc_figure(args.case, measure=args.measure, x=args.x, by=args.by,
                                       size=args.size, dpi=args.dpi, order=args.order,
                                       title=args.title)
-    except common.ERRORS as err:
-        common.fail(str(err).strip("'\""))
-    common.save_figure(fig, out, axes=axes, axes_json=args.axes_json)
-    print(table)
-    print(out)
-    return 0
+        print(table)
+        return out, fig, axes
+
+    return common.run_figure(args, build)
 
 
 if __name__ == "__main__":

@@ -194,17 +194,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--title", help="figure title")
     args = parser.parse_args(argv)
     color = None if args.color == "none" else args.color
-    common.use_agg()
-    try:
+
+    def build():
         out = common.default_output(args.case, args.out, "evolution.png")
         fig, axes = evolution_figure(args.case, color=color, size=args.size, dpi=args.dpi,
                                      cmap=args.cmap, clim=args.clim, target=max(1, args.sets),
                                      title=args.title)
-    except common.ERRORS as err:
-        common.fail(str(err).strip("'\""))
-    common.save_figure(fig, out, axes=axes, axes_json=args.axes_json)
-    print(out)
-    return 0
+        return out, fig, axes
+
+    return common.run_figure(args, build)
 
 
 if __name__ == "__main__":

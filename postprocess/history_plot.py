@@ -108,15 +108,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     common.add_common_arguments(parser)
     parser.add_argument("--title", help="figure title")
     args = parser.parse_args(argv)
-    common.use_agg()
-    try:
+
+    def build():
         out = common.default_output(args.case, args.out, "history.png")
         fig, axes = history_figure(args.case, size=args.size, dpi=args.dpi, title=args.title)
-    except common.ERRORS as err:
-        common.fail(str(err).strip("'\""))
-    common.save_figure(fig, out, axes=axes, axes_json=args.axes_json)
-    print(out)
-    return 0
+        return out, fig, axes
+
+    return common.run_figure(args, build)
 
 
 if __name__ == "__main__":

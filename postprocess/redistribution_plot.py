@@ -137,17 +137,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="value range (lines: y axis; image: colours)")
     parser.add_argument("--title", help="figure title")
     args = parser.parse_args(argv)
-    common.use_agg()
-    try:
+
+    def build():
         out = common.default_output(args.case, args.out, f"redistribution-{args.style}.png")
         fig, axes = redistribution_figure(args.case, array=args.array, style=args.style,
                                           size=args.size, dpi=args.dpi, cmap=args.cmap,
                                           clim=args.clim, stride=args.stride, title=args.title)
-    except common.ERRORS as err:
-        common.fail(str(err).strip("'\""))
-    common.save_figure(fig, out, axes=axes, axes_json=args.axes_json)
-    print(out)
-    return 0
+        return out, fig, axes
+
+    return common.run_figure(args, build)
 
 
 if __name__ == "__main__":
