@@ -47,8 +47,9 @@ _LOCK = threading.Lock()
 _PACKAGE_DIR = Path(__file__).resolve().parent
 
 #: The modules of flow copied unchanged into each kernel package (they import ``.law``;
-#: ``scheme`` imports ``.scheme_open``, the kernels of open curves).
-TEMPLATES = ("scheme", "scheme_open")
+#: ``scheme`` imports ``.scheme_open``, the kernels of open curves, and both import
+#: ``.scheme_common``, the formulas they share).
+TEMPLATES = ("scheme", "scheme_open", "scheme_common")
 
 #: The roles of the law module's functions: name, arguments, the expression's role.
 _FUNCTIONS = (

@@ -391,14 +391,24 @@ def winding_number(x, p1, p2):
     w = 0
     for i in range(n):
         j = i - 1 if i > 0 else n - 1
-        a1, a2, b1, b2 = x[j, 0], x[j, 1], x[i, 0], x[i, 1]
-        side = (b1 - a1) * (p2 - a2) - (p1 - a1) * (b2 - a2)
-        if a2 <= p2:
-            if b2 > p2 and side > 0.0:
-                w += 1
-        elif b2 <= p2 and side < 0.0:
-            w -= 1
+        w += edge_winding(x[j, 0], x[j, 1], x[i, 0], x[i, 1], p1, p2)
     return w
+
+
+@njit(cache=True, error_model="numpy")
+def edge_winding(a1, a2, b1, b2, p1, p2):
+    """The edge ``a -> b``'s part of a winding number around ``(p1, p2)``: +1, -1 or 0.
+
+    Sunday's crossing rule (:func:`winding_number`): +1 if the edge crosses the point's
+    level upward with the point on its left, -1 downward with the point on its right.
+    """
+    side = (b1 - a1) * (p2 - a2) - (p1 - a1) * (b2 - a2)
+    if a2 <= p2:
+        if b2 > p2 and side > 0.0:
+            return 1
+    elif b2 <= p2 and side < 0.0:
+        return -1
+    return 0
 
 
 @njit(cache=True, error_model="numpy")

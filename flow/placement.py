@@ -66,6 +66,20 @@ def _sample_derivatives(curve: Curve, samples: int) -> tuple[FloatArray, FloatAr
     return dz, ddz
 
 
+def _sample_curve(curve: Curve, n: int, samples: int
+                  ) -> tuple[int, FloatArray, FloatArray, FloatArray]:
+    """``(N, z', g, det(z', z''))`` at the samples, for a placement of ``n`` points.
+
+    ``g = |z'| > 0`` is checked (a regular curve); ``k = det(z', z'') / g^3``.
+    """
+    n = _check_n(n)
+    dz, ddz = _sample_derivatives(curve, samples)
+    g = np.hypot(dz[:, 0], dz[:, 1])
+    if not np.all(g > 0.0):
+        raise GeometryError("the curve has a singular point (z' = 0): reparameterize it")
+    return n, dz, g, dz[:, 0] * ddz[:, 1] - dz[:, 1] * ddz[:, 0]
+
+
 class _PeriodicIntegral:
     """``I(l) = int_0^l h(l') dl'`` of a sampled positive periodic ``h``, as a Fourier series.
 
@@ -170,12 +184,8 @@ def shape_parameters(curve: Curve, n: int, shape: Callable[[FloatArray], FloatAr
     ``r_phi = g phi(k) / (L <phi>) = 1`` in the new parameter ``u`` (Section 3, eq. 3.1)
     means ``Phi(l(u)) = u Phi(1)``, the quadrature form of the ODE for ``l(u)`` of Example 4.
     """
-    n = _check_n(n)
-    dz, ddz = _sample_derivatives(curve, samples)
-    g = np.hypot(dz[:, 0], dz[:, 1])
-    if not np.all(g > 0.0):
-        raise GeometryError("the curve has a singular point (z' = 0): reparameterize it")
-    k = (dz[:, 0] * ddz[:, 1] - dz[:, 1] * ddz[:, 0]) / g**3
+    n, _, g, det = _sample_curve(curve, n, samples)
+    k = det / g**3
     phi = np.asarray(shape(k), dtype=float)
     integral = _PeriodicIntegral(phi * g)
     targets = integral.total * np.arange(1, n) / n
@@ -188,15 +198,8 @@ def place_by_shape(curve: Curve, n: int, shape: Callable[[FloatArray], FloatArra
 
     Parameters
     ----------
-    curve : callable
-        ``u -> z(u)``, an ndarray of shape (M,) to an ndarray of shape (M, 2); smooth,
-        1-periodic, counter-clockwise.
-    n : int
-        Number of points ``N >= 3``.
-    shape : ShapeFunction or callable
-        ``phi(k)`` on numpy arrays.
-    samples : int
-        Number of uniform samples for the spectral computations.
+    curve, n, shape, samples
+        As in :func:`shape_parameters`.
 
     Returns
     -------
@@ -225,6 +228,8 @@ def crystalline_parameters(curve: Curve, n: int, *, samples: int = 8192) -> Floa
         ``u -> z(u)``: smooth, 1-periodic, convex and counter-clockwise.
     n : int
         Number of points ``N >= 3``.
+    samples : int
+        Number ``M`` of uniform samples of the curve for the spectral computations.
 
     Returns
     -------
@@ -242,12 +247,8 @@ def crystalline_parameters(curve: Curve, n: int, *, samples: int = 8192) -> Floa
     convex counter-clockwise curve; it is solved for by the same safeguarded Newton iteration
     as :func:`shape_parameters`, with the density ``k g``.
     """
-    n = _check_n(n)
-    dz, ddz = _sample_derivatives(curve, samples)
-    g = np.hypot(dz[:, 0], dz[:, 1])
-    if not np.all(g > 0.0):
-        raise GeometryError("the curve has a singular point (z' = 0): reparameterize it")
-    kg = (dz[:, 0] * ddz[:, 1] - dz[:, 1] * ddz[:, 0]) / g**2
+    n, dz, g, det = _sample_curve(curve, n, samples)
+    kg = det / g**2
     if not np.all(kg > 0.0):
         j = int(np.argmin(kg))
         raise GeometryError(f"the crystalline placement needs a convex counter-clockwise curve, "
@@ -272,12 +273,8 @@ def place_crystalline(curve: Curve, n: int, *, samples: int = 8192) -> FloatArra
 
     Parameters
     ----------
-    curve : callable
-        ``u -> z(u)``: smooth, 1-periodic, convex and counter-clockwise.
-    n : int
-        Number of points ``N >= 3``.
-    samples : int
-        Number of uniform samples for the spectral computations.
+    curve, n, samples
+        As in :func:`crystalline_parameters`.
 
     Returns
     -------

@@ -38,21 +38,20 @@ from flow.codes import (
     ALPHA, AREA, AREA0, A_PREV, BETA, BETA_DUAL, CONSTRAINT_AREA, CONSTRAINT_LENGTH,
     CONSTRAINT_NONE, C_CURVE, C_DT, C_HAS_PREV, C_HOLD, C_INFO, C_STEP, C_T, C_TRY, DIAG,
     FAIL_COLLAPSE, FAIL_CONSTRAINT, FAIL_CURVATURE, FAIL_NONFINITE, FAIL_SINGULAR, FAIL_STEP,
-    FAIL_TURNING, F_DUAL, F_TERM, K, KIND_OPEN, K_DUAL, LAMBDA, LENGTH, LENGTH0, LOWER, L_PREV,
+    FAIL_TURNING, F_TERM, K, KIND_OPEN, K_DUAL, LAMBDA, LENGTH, LENGTH0, LOWER, L_PREV,
     MAX_STEPS, NU, NU_DUAL, NWORK, OMEGA, OUT1, OUT2, PHI, PHI_DUAL, PSI, R, REACHED, RHS1, RHS2,
     R_DUAL, STOP_AREA, STOP_STATIONARY, TANGENTIAL_CRYSTALLINE, TANGENTIAL_NONE, TOPOLOGY, TX, TY,
-    UNIT1, UNIT2, UPPER, WORK_C, WORK_Z, W_DUAL,
+    UNIT1, UNIT2, UPPER, WORK_C, WORK_Z,
 )
 from flow.kernels import polygon_geometry, solve_cyclic_tridiagonal
 from flow.topology import _target_points as target_points
 from flow.topology import track_contacts
 
-from .law import (
-    CONSTRAINED, OPEN_CURVES, STEP_CONTROL, TOPOLOGY_CHANGES, law_f, law_w, shape_dphi, shape_phi,
+from .law import CONSTRAINED, OPEN_CURVES, STEP_CONTROL, TOPOLOGY_CHANGES, shape_phi
+from .scheme_common import (
+    adaptive_step, check_finite, normal_velocities, shape_terms, system_rows,
 )
-from .scheme_open import (
-    adaptive_step_open, check_open, compute_velocities_open, semi_implicit_step_open,
-)
+from .scheme_open import check_open, compute_velocities_open, semi_implicit_step_open
 
 # OPEN_CURVES, TOPOLOGY_CHANGES, STEP_CONTROL and CONSTRAINED are constants of the law
 # module: where one is False numba prunes its branches before typing them, so that a loop
@@ -126,26 +125,12 @@ def compute_velocities(x, wk, t, settings, law):
     n = x.shape[0]
     r = wk[R]
     r_dual = wk[R_DUAL]
-    nu = wk[NU]
-    nu_dual = wk[NU_DUAL]
-    k = wk[K]
     k_dual = wk[K_DUAL]
     beta = wk[BETA]
     alpha = wk[ALPHA]
-    prm, img, box = law.prm, law.img, law.box
     length, area, turning, i_min = polygon_geometry(
-        x, r, wk[TX], wk[TY], nu, nu_dual, r_dual, k, k_dual)
-    for i in range(n):
-        j = i - 1 if i > 0 else n - 1
-        xm1 = 0.5 * (x[j, 0] + x[i, 0])
-        xm2 = 0.5 * (x[j, 1] + x[i, 1])
-        beta[i] = (law_w(xm1, xm2, nu[i], k[i], t, length, area, prm, img, box) * k[i]
-                   + law_f(xm1, xm2, nu[i], t, length, area, prm, img, box))
-        wd = law_w(x[i, 0], x[i, 1], nu_dual[i], k_dual[i], t, length, area, prm, img, box)
-        fd = law_f(x[i, 0], x[i, 1], nu_dual[i], t, length, area, prm, img, box)
-        wk[W_DUAL, i] = wd
-        wk[F_DUAL, i] = fd
-        wk[BETA_DUAL, i] = wd * k_dual[i] + fd
+        x, r, wk[TX], wk[TY], wk[NU], wk[NU_DUAL], r_dual, wk[K], k_dual)
+    normal_velocities(x, wk, t, length, area, law, 0)
     if CONSTRAINED and settings.constraint != CONSTRAINT_NONE:
         # The multiplier of the continuous law, for the tangential velocity and the output;
         # the step itself takes the one that keeps the constraint exactly (impose_constraint).
@@ -168,26 +153,15 @@ def compute_velocities(x, wk, t, settings, law):
                 info = i
             alpha[i] = -(beta[ip] - beta[i]) / (r_dual[i] * k_dual[i])
     else:
+        prm = law.prm
         phi = wk[PHI]
-        f_term = wk[F_TERM]
         psi = wk[PSI]
-        sum_kbeta = 0.0
-        sum_phi = 0.0
-        sum_f = 0.0
+        f_term = wk[F_TERM]
+        # (d_s* beta) at the vertices into PSI, which then takes the partial sums of psi.
         for i in range(n):
-            im = i - 1 if i > 0 else n - 1
             ip = i + 1 if i < n - 1 else 0
-            ds_plus = (beta[ip] - beta[i]) / r_dual[i]
-            ds_minus = (beta[i] - beta[im]) / r_dual[im]
-            d2beta = (ds_plus - ds_minus) / r[i]
-            ph = shape_phi(k[i], prm)
-            phi[i] = ph
-            kb = k[i] * beta[i]
-            f_term[i] = (d2beta + k[i] * kb) * shape_dphi(k[i], prm) - kb * ph
-            sum_kbeta += kb * r[i]
-            sum_phi += ph * r[i]
-            sum_f += f_term[i] * r[i]
-        omega = settings.kappa1 + settings.kappa2 * sum_kbeta / length
+            psi[i] = (beta[ip] - beta[i]) / r_dual[i]
+        omega, sum_phi, sum_f = shape_terms(wk, n, 0, length, settings, prm)
         ratio = sum_f / sum_phi  # <f> / <phi>
         mean_phi_r = sum_phi / n  # L <phi> / N
         partial = 0.0
@@ -303,51 +277,14 @@ def impose_constraint(x_new, wk, tau, constraint, target, guess):
 
 
 @njit(cache=_CACHE, error_model="numpy")
-def adaptive_step(wk, n, lam):
-    """The time step (5.1): ``r_min / (4 (1 + lambda)) (w*_max / r_min + |alpha|_max / 2)^-1``."""
-    r_min = wk[R, 0]
-    w_max = wk[W_DUAL, 0]
-    a_max = abs(wk[ALPHA, 0])
-    for i in range(1, n):
-        if wk[R, i] < r_min:
-            r_min = wk[R, i]
-        if wk[W_DUAL, i] > w_max:
-            w_max = wk[W_DUAL, i]
-        if abs(wk[ALPHA, i]) > a_max:
-            a_max = abs(wk[ALPHA, i])
-    return r_min / (4.0 * (1.0 + lam)) / (w_max / r_min + 0.5 * a_max)
-
-
-@njit(cache=_CACHE, error_model="numpy")
 def semi_implicit_step(x, x_new, wk, tau):
     """One step of Section 5 from the velocities in ``wk``; returns the smallest pivot.
 
-    Notes
-    -----
-    ``-a_- tau x_{i-1} + (1 - a_0 tau) x_i - a_+ tau x_{i+1} = x_i + tau F*_i n*_i`` with
-    ``a_- = b / r_i - a``, ``a_+ = b / r_{i+1} + a``, ``a_0 = -(a_- + a_+)``,
-    ``a = alpha_i / (2 r*_i)``, ``b = w*_i / r*_i``, ``n*_i = (-sin nu*_i, cos nu*_i)``.
+    The rows of :func:`flow.scheme_common.system_rows` at every vertex (indices modulo N),
+    solved by :func:`flow.kernels.solve_cyclic_tridiagonal`.
     """
     n = x.shape[0]
-    for i in range(n):
-        ip = i + 1 if i < n - 1 else 0
-        rd = wk[R_DUAL, i]
-        a = wk[ALPHA, i] / (2.0 * rd)
-        b = wk[W_DUAL, i] / rd
-        a_minus = b / wk[R, i] - a
-        a_plus = b / wk[R, ip] + a
-        wk[LOWER, i] = -tau * a_minus
-        wk[UPPER, i] = -tau * a_plus
-        wk[DIAG, i] = 1.0 + tau * (a_minus + a_plus)
-        fn = tau * wk[F_DUAL, i]
-        if fn != 0.0:
-            nud = wk[NU_DUAL, i]
-            wk[RHS1, i] = x[i, 0] - fn * math.sin(nud)
-            wk[RHS2, i] = x[i, 1] + fn * math.cos(nud)
-        else:
-            # No forcing: spare the sine and cosine of nu* (a third of the step's trigonometry).
-            wk[RHS1, i] = x[i, 0]
-            wk[RHS2, i] = x[i, 1]
+    system_rows(x, wk, tau, 0, n)
     pivot = solve_cyclic_tridiagonal(wk[LOWER], wk[DIAG], wk[UPPER], wk[RHS1], wk[RHS2],
                                      wk[OUT1], wk[OUT2], wk[WORK_C], wk[WORK_Z])
     for i in range(n):
@@ -372,21 +309,7 @@ def check_curve(wk, n, length, area, turning, i_min, info, expected_turning, col
     if info >= 0:
         clock[C_INFO] = info
         return FAIL_CURVATURE
-    # One sum is finite only if every term is; look for the culprit only then.
-    total = 0.0
-    for i in range(n):
-        total += (abs(wk[ALPHA, i]) + abs(wk[BETA, i]) + abs(wk[W_DUAL, i])
-                  + abs(wk[F_DUAL, i]))
-    if not math.isfinite(total):
-        bad = 0
-        for i in range(n):
-            if not (math.isfinite(wk[ALPHA, i]) and math.isfinite(wk[BETA, i])
-                    and math.isfinite(wk[W_DUAL, i]) and math.isfinite(wk[F_DUAL, i])):
-                bad = i
-                break
-        clock[C_INFO] = bad
-        return FAIL_NONFINITE
-    return REACHED
+    return check_finite(wk, n, clock)
 
 
 @njit(cache=_CACHE, error_model="numpy")
@@ -522,10 +445,9 @@ def advance(x, x_prev, work, curves, settings, law, clock, target, land_on_targe
             tau = math.inf
             for c in range(ncurves):
                 a, b = offsets[c], offsets[c + 1]
-                if OPEN_CURVES and curves.kind[c] == KIND_OPEN:
-                    tau = min(tau, adaptive_step_open(block(work, a, b), b - a, settings.lam))
-                else:
-                    tau = min(tau, adaptive_step(block(work, a, b), b - a, settings.lam))
+                # An open curve's edges are 1..n-1 (entry 0 is no edge).
+                first = 1 if OPEN_CURVES and curves.kind[c] == KIND_OPEN else 0
+                tau = min(tau, adaptive_step(block(work, a, b), b - a, settings.lam, first))
             if STEP_CONTROL and controlled:
                 # The step the error asked for, bounded by the stability step (5.1).
                 if not clock[C_TRY] > 0.0:

@@ -64,11 +64,12 @@ from flow.codes import (
     ALPHA, BETA, BETA_DUAL, C_INFO, DIAG, E_CONDITION, E_COS, E_D1, E_D2, E_P1, E_P2, E_SIDE,
     E_SIN, E_SLOT, END_FIXED, END_MOVING, END_SLIDE_CIRCLE, END_SLIDE_LINE, F_DUAL, F_TERM,
     FAIL_COLLAPSE, FAIL_NONFINITE, K, K_DUAL, LOWER, NU, NU_DUAL, OUT1, OUT2, PHI, PSI, R, R_DUAL,
-    REACHED, RHS1, RHS2, TANGENTIAL_NONE, TX, TY, UNIT1, UNIT2, UPPER, W_DUAL, WORK_C, WORK_Z,
+    RHS1, RHS2, TANGENTIAL_NONE, TX, TY, UNIT1, UNIT2, UPPER, W_DUAL, WORK_C, WORK_Z,
 )
 from flow.kernels import factor_tridiagonal, polyline_geometry, solve_factored
 
-from .law import end_position, end_velocity, law_f, law_w, shape_dphi, shape_phi
+from .law import end_position, end_velocity, shape_phi
+from .scheme_common import check_finite, normal_velocities, shape_terms, system_rows
 
 # As in flow.scheme: cache only inside a generated package (flow.codegen).
 _CACHE = __name__ != "flow.scheme_open"
@@ -162,7 +163,7 @@ def compute_velocities_open(x, wk, t, settings, law, ends):
     k_dual = wk[K_DUAL]
     beta = wk[BETA]
     alpha = wk[ALPHA]
-    prm, img, box = law.prm, law.img, law.box
+    prm = law.prm
     length, area, i_min = polyline_geometry(x, r, wk[TX], wk[TY], nu)
     for i in range(1, m):
         nu_dual[i] = 0.5 * (nu[i] + nu[i + 1])
@@ -180,17 +181,7 @@ def compute_velocities_open(x, wk, t, settings, law, ends):
     k_dual[0] = k[1]
     k_dual[m] = k[m]
     beta[0] = 0.0
-    for i in range(1, n):
-        xm1 = 0.5 * (x[i - 1, 0] + x[i, 0])
-        xm2 = 0.5 * (x[i - 1, 1] + x[i, 1])
-        beta[i] = (law_w(xm1, xm2, nu[i], k[i], t, length, area, prm, img, box) * k[i]
-                   + law_f(xm1, xm2, nu[i], t, length, area, prm, img, box))
-    for i in range(n):
-        wd = law_w(x[i, 0], x[i, 1], nu_dual[i], k_dual[i], t, length, area, prm, img, box)
-        fd = law_f(x[i, 0], x[i, 1], nu_dual[i], t, length, area, prm, img, box)
-        wk[W_DUAL, i] = wd
-        wk[F_DUAL, i] = fd
-        wk[BETA_DUAL, i] = wd * k_dual[i] + fd
+    normal_velocities(x, wk, t, length, area, law, 1)
     alpha0, beta0 = end_motion(wk, ends[0], 0, x, t, wk[BETA_DUAL, 0], law)
     alpha1, beta1 = end_motion(wk, ends[1], m, x, t, wk[BETA_DUAL, m], law)
     wk[BETA_DUAL, 0] = beta0
@@ -210,21 +201,9 @@ def compute_velocities_open(x, wk, t, settings, law, ends):
         slide1 = ends[1, E_CONDITION] >= END_SLIDE_LINE
         psi[0] = 0.0 if slide0 else psi[1]
         psi[m] = 0.0 if slide1 else psi[m - 1]
-        sum_kbeta = 0.0
-        sum_phi = 0.0
-        sum_f = 0.0
         phi[0] = 0.0
         f_term[0] = 0.0
-        for i in range(1, n):
-            d2beta = (psi[i] - psi[i - 1]) / r[i]
-            ph = shape_phi(k[i], prm)
-            phi[i] = ph
-            kb = k[i] * beta[i]
-            f_term[i] = (d2beta + k[i] * kb) * shape_dphi(k[i], prm) - kb * ph
-            sum_kbeta += kb * r[i]
-            sum_phi += ph * r[i]
-            sum_f += f_term[i] * r[i]
-        omega = settings.kappa1 + settings.kappa2 * sum_kbeta / length
+        omega, sum_phi, sum_f = shape_terms(wk, n, 1, length, settings, prm)
         start = shape_phi(k_dual[0], prm) * alpha0
         jump = shape_phi(k_dual[m], prm) * alpha1 - start
         ratio = (sum_f + jump) / sum_phi  # <f>/<phi> + J / (L <phi>)
@@ -243,23 +222,6 @@ def compute_velocities_open(x, wk, t, settings, law, ends):
 
 
 @njit(cache=_CACHE, error_model="numpy")
-def adaptive_step_open(wk, n, lam):
-    """The time step (5.1) of an open curve: ``r_min`` over its edges, maxima over its points."""
-    r_min = wk[R, 1]
-    for i in range(2, n):
-        if wk[R, i] < r_min:
-            r_min = wk[R, i]
-    w_max = wk[W_DUAL, 0]
-    a_max = abs(wk[ALPHA, 0])
-    for i in range(1, n):
-        if wk[W_DUAL, i] > w_max:
-            w_max = wk[W_DUAL, i]
-        if abs(wk[ALPHA, i]) > a_max:
-            a_max = abs(wk[ALPHA, i])
-    return r_min / (4.0 * (1.0 + lam)) / (w_max / r_min + 0.5 * a_max)
-
-
-@njit(cache=_CACHE, error_model="numpy")
 def check_open(wk, n, length, i_min, collapse_ratio, clock):
     """The breakdown checks of an open curve after its velocities (no turning check)."""
     if not math.isfinite(length):
@@ -268,20 +230,7 @@ def check_open(wk, n, length, i_min, collapse_ratio, clock):
     if wk[R, i_min] < collapse_ratio * length / (n - 1):
         clock[C_INFO] = i_min
         return FAIL_COLLAPSE
-    total = 0.0
-    for i in range(n):
-        total += (abs(wk[ALPHA, i]) + abs(wk[BETA, i]) + abs(wk[W_DUAL, i])
-                  + abs(wk[F_DUAL, i]))
-    if not math.isfinite(total):
-        bad = 0
-        for i in range(n):
-            if not (math.isfinite(wk[ALPHA, i]) and math.isfinite(wk[BETA, i])
-                    and math.isfinite(wk[W_DUAL, i]) and math.isfinite(wk[F_DUAL, i])):
-                bad = i
-                break
-        clock[C_INFO] = bad
-        return FAIL_NONFINITE
-    return REACHED
+    return check_finite(wk, n, clock)
 
 
 @njit(cache=_CACHE, error_model="numpy")
@@ -383,30 +332,14 @@ def semi_implicit_step_open(x, x_new, wk, tau, t, ends, law):
 
     Notes
     -----
-    Interior rows as in :func:`flow.scheme.semi_implicit_step`. With the interior solved as
+    Interior rows of :func:`flow.scheme_common.system_rows`. With the interior solved as
     ``x_i = p_i + g_i x_0 + h_i x_N`` (``p`` for the right-hand side with zero ends, ``g``
     and ``h`` the responses to unit end values; one factorisation), the end rows
     ``A_0 x_0 + B_0 x_1 = c_0`` and ``A_N x_N + B_N x_{N-1} = c_N`` become a 4 x 4 system.
     """
     n = x.shape[0]
     m = n - 1
-    for i in range(1, m):
-        rd = wk[R_DUAL, i]
-        a = wk[ALPHA, i] / (2.0 * rd)
-        b = wk[W_DUAL, i] / rd
-        a_minus = b / wk[R, i] - a
-        a_plus = b / wk[R, i + 1] + a
-        wk[LOWER, i] = -tau * a_minus
-        wk[UPPER, i] = -tau * a_plus
-        wk[DIAG, i] = 1.0 + tau * (a_minus + a_plus)
-        fn = tau * wk[F_DUAL, i]
-        if fn != 0.0:
-            nud = wk[NU_DUAL, i]
-            wk[RHS1, i] = x[i, 0] - fn * math.sin(nud)
-            wk[RHS2, i] = x[i, 1] + fn * math.cos(nud)
-        else:
-            wk[RHS1, i] = x[i, 0]
-            wk[RHS2, i] = x[i, 1]
+    system_rows(x, wk, tau, 1, m)
     pivot = factor_tridiagonal(wk[LOWER], wk[DIAG], wk[UPPER], 1, m - 1, wk[WORK_C], wk[WORK_Z])
     lower = wk[LOWER]
     solve_factored(lower, wk[WORK_C], wk[WORK_Z], 1, m - 1, wk[RHS1], wk[OUT1])

@@ -116,6 +116,8 @@ import numpy as np
 import numpy.typing as npt
 from numba import njit
 
+from flow.kernels import edge_winding
+
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
@@ -427,35 +429,32 @@ def _build_grid(x, offsets, closed, distance, extra, work):
     table = bucket.shape[0] - 1
     mask = table - 1
     bucket[:] = 0
-    for c in range(ncurves):
-        o = offsets[c]
-        n = offsets[c + 1] - o
-        if not closed[c] or n < 3:
+    # The edges of the searched curves are the points with a curve in point_curve.
+    point_curve = work.point_curve
+    m = offsets[ncurves]
+    for g in range(m):
+        if point_curve[g] < 0:
             continue
-        for g in range(o, o + n):
-            c1 = math.floor(box[g, 0] * inv)
-            c2 = math.floor(box[g, 2] * inv)
-            home[g, 0] = c1
-            home[g, 1] = c2
-            hsh = _cell_hash(c1, c2, mask)
-            edge_hash[g] = hsh
-            bucket[hsh + 1] += 1
+        c1 = math.floor(box[g, 0] * inv)
+        c2 = math.floor(box[g, 2] * inv)
+        home[g, 0] = c1
+        home[g, 1] = c2
+        hsh = _cell_hash(c1, c2, mask)
+        edge_hash[g] = hsh
+        bucket[hsh + 1] += 1
     for b in range(1, table + 1):
         bucket[b] += bucket[b - 1]
     sorted_edge = work.sorted_edge
     sorted_key = work.sorted_key
-    for c in range(ncurves):
-        o = offsets[c]
-        n = offsets[c + 1] - o
-        if not closed[c] or n < 3:
+    for g in range(m):
+        if point_curve[g] < 0:
             continue
-        for g in range(o, o + n):
-            hsh = edge_hash[g]
-            pos = bucket[hsh]
-            sorted_edge[pos] = g
-            sorted_key[pos] = _cell_key(home[g, 0], home[g, 1])
-            bucket[hsh] = pos + 1
-            edge_hash[g] = pos  # from here on: the edge's position in sorted_edge
+        hsh = edge_hash[g]
+        pos = bucket[hsh]
+        sorted_edge[pos] = g
+        sorted_key[pos] = _cell_key(home[g, 0], home[g, 1])
+        bucket[hsh] = pos + 1
+        edge_hash[g] = pos  # from here on: the edge's position in sorted_edge
     # Now bucket[b] is the end of bucket b, which is the start of bucket b + 1.
     return nedges
 
@@ -475,6 +474,17 @@ def _look_up_cells(h1, h2, bucket, cells):
         cells[d, 0] = _cell_key(c1, c2)
         cells[d, 1] = bucket[hsh - 1] if hsh > 0 else 0
         cells[d, 2] = bucket[hsh]
+
+
+@njit(cache=True, error_model="numpy")
+def _add_pair(pairs, gaps, count, e, f, gap):
+    """Store the contact ``(e, f)`` and its gap as number ``count`` if ``pairs`` has room;
+    returns ``count + 1`` (a count beyond the capacity says how much room was missing)."""
+    if count < pairs.shape[0]:
+        pairs[count, 0] = e
+        pairs[count, 1] = f
+        gaps[count] = gap
+    return count + 1
 
 
 @njit(cache=True, error_model="numpy")
@@ -748,7 +758,6 @@ def track_contacts(x: FloatArray, offsets: IntArray, closed: BoolArray, distance
     pairs = work.pairs
     gaps = work.gaps
     listed = work.list_pairs
-    cap = pairs.shape[0]
     count = 0
     for k in range(state[LS_COUNT]):
         e = listed[k, 0]
@@ -756,11 +765,7 @@ def track_contacts(x: FloatArray, offsets: IntArray, closed: BoolArray, distance
         gap = _pair_gap(x, offsets, listed[k, 2], listed[k, 3], e, f, distance, arc_factor,
                         split, merge)
         if gap >= 0.0:
-            if count < cap:
-                pairs[count, 0] = e
-                pairs[count, 1] = f
-                gaps[count] = gap
-            count += 1
+            count = _add_pair(pairs, gaps, count, e, f, gap)
     return count
 
 
@@ -781,18 +786,15 @@ def count_candidates(x: FloatArray, offsets: IntArray, closed: BoolArray, distan
     home = work.home
     cells = work.cells
     tested = 0
-    for ce in range(ncurves):
-        oe = offsets[ce]
-        ne = offsets[ce + 1] - oe
-        if not closed[ce] or ne < 3:
-            continue
-        for e in range(oe, oe + ne):
-            _look_up_cells(home[e, 0], home[e, 1], work.bucket, cells)
-            for d in range(5):
-                first = work.edge_hash[e] + 1 if d == 0 else cells[d, 1]
-                for idx in range(first, cells[d, 2]):
-                    if work.sorted_key[idx] == cells[d, 0]:
-                        tested += 1
+    for e in range(m):
+        if work.point_curve[e] < 0:
+            continue  # not an edge of a searched curve (see _build_grid)
+        _look_up_cells(home[e, 0], home[e, 1], work.bucket, cells)
+        for d in range(5):
+            first = work.edge_hash[e] + 1 if d == 0 else cells[d, 1]
+            for idx in range(first, cells[d, 2]):
+                if work.sorted_key[idx] == cells[d, 0]:
+                    tested += 1
     return tested
 
 
@@ -808,7 +810,6 @@ def find_contacts_brute(x: FloatArray, offsets: IntArray, closed: BoolArray, dis
     for c in range(ncurves):
         if closed[c] and offsets[c + 1] - offsets[c] >= 3:
             point_curve[offsets[c]:offsets[c + 1]] = c
-    cap = pairs.shape[0]
     count = 0
     for e in range(m):
         if point_curve[e] < 0:
@@ -819,11 +820,7 @@ def find_contacts_brute(x: FloatArray, offsets: IntArray, closed: BoolArray, dis
             gap = _pair_gap(x, offsets, point_curve[e], point_curve[f], e, f, distance,
                             arc_factor, split, merge)
             if gap >= 0.0:
-                if count < cap:
-                    pairs[count, 0] = e
-                    pairs[count, 1] = f
-                    gaps[count] = gap
-                count += 1
+                count = _add_pair(pairs, gaps, count, e, f, gap)
     return count
 
 
@@ -840,13 +837,7 @@ def _winding(xe, pts, start, end, qx, qy):
     for a in range(n):
         p0 = pts[start + a]
         p1 = pts[start + (a + 1) % n]
-        x0, y0, x1, y1 = xe[p0, 0], xe[p0, 1], xe[p1, 0], xe[p1, 1]
-        side = (x1 - x0) * (qy - y0) - (qx - x0) * (y1 - y0)
-        if y0 <= qy:
-            if y1 > qy and side > 0.0:
-                wn += 1
-        elif y1 <= qy and side < 0.0:
-            wn -= 1
+        wn += edge_winding(xe[p0, 0], xe[p0, 1], xe[p1, 0], xe[p1, 1], qx, qy)
     return wn
 
 

@@ -12,16 +12,15 @@ from __future__ import annotations
 import json
 import math
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from flowhelper import FLOW
 
 from flow.io.series import read_series
 
 CASES = Path(__file__).resolve().parents[1] / "cases"
-FLOW = [sys.executable, "-c", "import sys; from flow.cli import main; sys.exit(main())"]
 
 
 @pytest.fixture(scope="session")

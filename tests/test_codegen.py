@@ -78,7 +78,7 @@ def test_the_key_covers_every_source_the_loop_runs(tmp_path, monkeypatch) -> Non
     monkeypatch.setattr(codegen, "_PACKAGE_DIR", copy)
     monkeypatch.setattr(codegen, "_dependency_digest", codegen._dependency_digest.__wrapped__)
     names = {p.name for p in codegen.dependencies()}
-    assert {"scheme.py", "kernels.py", "codes.py"} <= names
+    assert {"scheme.py", "scheme_open.py", "scheme_common.py", "kernels.py", "codes.py"} <= names
     law_text = (copy / "law.py").read_text()
     keys = {codegen.kernel_key(law_text)}
     for name in sorted(names):

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from flowhelper import run_flow, run_new_case
 from pvhelper import clean_environment, require_pvpython, run_pvpython, run_with_display
 from vtkmodules.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray
 from vtkmodules.vtkCommonCore import vtkPoints
@@ -133,12 +134,6 @@ def probe(tmp_path: Path, file: Path, *, load: str = "import", env: dict | None 
     return json.loads(lines[0].removeprefix("RESULT ")), done
 
 
-def run_flow(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-c", "import sys; from flow.cli import main; sys.exit(main())", *args],
-        capture_output=True, text=True, timeout=300, check=False)
-
-
 def new_case(directory: Path) -> Path:
     directory.mkdir(parents=True)
     (directory / "case.yaml").write_text(CASE_YAML, encoding="utf-8")
@@ -147,10 +142,7 @@ def new_case(directory: Path) -> Path:
 
 @pytest.fixture(scope="module")
 def case(tmp_path_factory) -> Path:
-    directory = new_case(tmp_path_factory.mktemp("plugin") / "small")
-    proc = run_flow("run", str(directory), "--quiet")
-    assert proc.returncode == 0, proc.stderr
-    return directory
+    return run_new_case(tmp_path_factory.mktemp("plugin") / "small", CASE_YAML)
 
 
 def read_csv(path: Path) -> dict[str, list[str]]:

@@ -13,13 +13,12 @@ from __future__ import annotations
 
 import json
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import imageio.v3 as iio
 import numpy as np
 import pytest
+from flowhelper import run_flow, run_new_case
 from pvhelper import require_pvpython, run_pvpython, run_with_display
 
 import flow
@@ -92,20 +91,9 @@ Disconnect()
 """
 
 
-def run_flow(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-c", "import sys; from flow.cli import main; sys.exit(main())", *args],
-        capture_output=True, text=True, timeout=300, check=False)
-
-
 @pytest.fixture(scope="module")
 def case(tmp_path_factory) -> Path:
-    directory = tmp_path_factory.mktemp("view") / "n200"
-    directory.mkdir()
-    (directory / "case.yaml").write_text(CASE_YAML, encoding="utf-8")
-    proc = run_flow("run", str(directory), "--quiet")
-    assert proc.returncode == 0, proc.stderr
-    return directory
+    return run_new_case(tmp_path_factory.mktemp("view") / "n200", CASE_YAML)
 
 
 def write_state(case: Path, tmp_path: Path, *extra: str) -> tuple[Path, dict]:

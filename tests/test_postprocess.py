@@ -24,6 +24,7 @@ import pytest
 from scipy import ndimage
 
 import flow
+from flowhelper import run_new_case
 from pvhelper import clean_environment, require_pvpython, run_pvpython, run_with_display
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,12 +41,6 @@ SCRIPTS = ["evolution_figure.py", "history_plot.py", "redistribution_plot.py", "
 
 # -- running -------------------------------------------------------------------------------
 
-def run_flow(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-c", "import sys; from flow.cli import main; sys.exit(main())", *args],
-        capture_output=True, text=True, timeout=300, check=False)
-
-
 def run_script(name: str, *args: str | os.PathLike[str], expect: int = 0
                ) -> subprocess.CompletedProcess[str]:
     """``python postprocess/<name> *args`` in a subprocess; assert its exit code."""
@@ -58,12 +53,7 @@ def run_script(name: str, *args: str | os.PathLike[str], expect: int = 0
 
 @pytest.fixture(scope="module")
 def case(tmp_path_factory) -> Path:
-    directory = tmp_path_factory.mktemp("postprocess") / "small"
-    directory.mkdir()
-    (directory / "case.yaml").write_text(CASE_YAML, encoding="utf-8")
-    proc = run_flow("run", str(directory), "--quiet")
-    assert proc.returncode == 0, proc.stderr
-    return directory
+    return run_new_case(tmp_path_factory.mktemp("postprocess") / "small", CASE_YAML)
 
 
 @pytest.fixture(scope="module")
@@ -176,6 +166,19 @@ def geometry(path: Path) -> dict:
     return json.loads(path.read_text(encoding="utf-8"))
 
 
+def draw(script: str, source: Path, out: Path, size: tuple[int, int], *options: str
+         ) -> tuple[np.ndarray, dict]:
+    """``script source *options`` into the image ``out`` of ``size`` = (W, H), with its axes
+    (``--axes-json``, next to ``out``); the image, checked for its size and not blank, and the
+    axes geometry."""
+    axes_json = out.with_suffix(".json")
+    run_script(script, source, *options, "--out", out, "--size", f"{size[0]}x{size[1]}",
+               "--axes-json", axes_json)
+    image = read_rgb(out, size)
+    assert_not_blank(image)
+    return image, geometry(axes_json)
+
+
 # -- every script ----------------------------------------------------------------------------
 
 @pytest.mark.parametrize("script", SCRIPTS)
@@ -200,12 +203,7 @@ def test_bad_size_is_refused(case):
 # -- evolution_figure ------------------------------------------------------------------------
 
 def test_evolution_figure_draws_the_curves_where_they_are(case, series, tmp_path):
-    out, axes_json = tmp_path / "evolution.png", tmp_path / "axes.json"
-    run_script("evolution_figure.py", case, "--out", out, "--size", "900x700",
-               "--axes-json", axes_json)
-    image = read_rgb(out, (900, 700))
-    assert_not_blank(image)
-    g = geometry(axes_json)
+    image, g = draw("evolution_figure.py", case, tmp_path / "evolution.png", (900, 700))
     assert g["size"] == [900, 700] and set(g["axes"]) == {"evolution", "final", "colorbar"}
     marks = ink(image)
     final = series.points(-1)
@@ -262,12 +260,7 @@ def exact_line_share(image, g, history, law_area0):
 
 
 def test_history_plot_panels_and_exact_area_law(case, tmp_path):
-    out, axes_json = tmp_path / "history.png", tmp_path / "axes.json"
-    run_script("history_plot.py", case, "--out", out, "--size", "1000x800",
-               "--axes-json", axes_json)
-    image = read_rgb(out, (1000, 800))
-    assert_not_blank(image)
-    g = geometry(axes_json)
+    image, g = draw("history_plot.py", case, tmp_path / "history.png", (1000, 800))
     assert set(g["axes"]) == {"length", "area", "edges", "dt"}
     history = flow.read_history(case / "output" / "history.csv")
     marks = ink(image)
@@ -286,21 +279,15 @@ def test_history_plot_panels_and_exact_area_law(case, tmp_path):
     record = json.loads((other / "run.json").read_text())
     record["case"]["velocity"]["law"] = "power"
     (other / "run.json").write_text(json.dumps(record))
-    run_script("history_plot.py", other, "--out", tmp_path / "h2.png", "--size", "1000x800",
-               "--axes-json", tmp_path / "axes2.json")
-    image2 = read_rgb(tmp_path / "h2.png", (1000, 800))
-    assert exact_line_share(image2, geometry(tmp_path / "axes2.json"), history, area0) < 0.1
+    image2, g2 = draw("history_plot.py", other, tmp_path / "h2.png", (1000, 800))
+    assert exact_line_share(image2, g2, history, area0) < 0.1
 
 
 # -- redistribution_plot -----------------------------------------------------------------------
 
 def test_redistribution_lines_follow_the_final_profile(case, series, tmp_path):
-    out, axes_json = tmp_path / "lines.png", tmp_path / "axes.json"
-    run_script("redistribution_plot.py", case, "--out", out, "--size", "800x600",
-               "--axes-json", axes_json)
-    image = read_rgb(out, (800, 600))
-    assert_not_blank(image)
-    box = geometry(axes_json)["axes"]["plot"]
+    image, g = draw("redistribution_plot.py", case, tmp_path / "lines.png", (800, 600))
+    box = g["axes"]["plot"]
     for i in (0, len(series) - 1):
         xy = np.column_stack([arc_length(series.points(i)),
                               series.point_array(i, "relative_local_length")])
@@ -320,12 +307,9 @@ def arc_length(x: np.ndarray) -> np.ndarray:
 
 
 def test_redistribution_image_fills_its_axes(case, tmp_path):
-    out, axes_json = tmp_path / "image.png", tmp_path / "axes.json"
-    run_script("redistribution_plot.py", case, "--style", "image", "--array", "local_length",
-               "--out", out, "--size", "640x480", "--axes-json", axes_json)
-    image = read_rgb(out, (640, 480))
-    assert_not_blank(image)
-    g = geometry(axes_json)["axes"]["plot"]
+    image, axes = draw("redistribution_plot.py", case, tmp_path / "image.png", (640, 480),
+                       "--style", "image", "--array", "local_length")
+    g = axes["axes"]["plot"]
     left, top, right, bottom = (int(round(v)) for v in g["bbox"])
     inside = image[top + 3:bottom - 3, left + 3:right - 3]
     assert ink(inside).mean() > 0.99              # the image covers the axes

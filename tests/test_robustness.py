@@ -82,6 +82,15 @@ def assert_same_run(case: Path, reference: Path) -> None:
     assert record["status"] == "finished" and record["steps"] == got[-1][1]
 
 
+def assert_resume_gives(case: Path, reference: Path) -> None:
+    """``flow run --resume`` of the interrupted ``case`` succeeds and gives the run
+    ``reference`` (:func:`assert_same_run`)."""
+    done = subprocess.run([str(FLOW), "run", str(case), "--resume", "--quiet"],
+                          capture_output=True, text=True, timeout=300, check=False)
+    assert done.returncode == 0, done.stderr
+    assert_same_run(case, reference)
+
+
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     """The uninterrupted run."""
@@ -123,10 +132,7 @@ def test_signal_stops_writes_the_current_state_and_resume_equals_uninterrupted(
     assert series.field(-1, "step") == record["steps"]  # the current state was written
     history = pd.read_csv(case / "output" / "history.csv")
     assert len(history) == n
-    done = subprocess.run([str(FLOW), "run", str(case), "--resume", "--quiet"],
-                          capture_output=True, text=True, timeout=300, check=False)
-    assert done.returncode == 0, done.stderr
-    assert_same_run(case, reference[0])
+    assert_resume_gives(case, reference[0])
 
 
 def test_sigkill_at_random_moments_leaves_a_readable_series_and_resumes(tmp_path, reference):
@@ -146,10 +152,7 @@ def test_sigkill_at_random_moments_leaves_a_readable_series_and_resumes(tmp_path
         assert not [p for p in (case / "output").iterdir() if p.name.endswith(".tmp")
                     and p.stat().st_size and False]
     assert counts[-1] < 61, "the run finished before the last kill: make LONG longer"
-    done = subprocess.run([str(FLOW), "run", str(case), "--resume", "--quiet"],
-                          capture_output=True, text=True, timeout=300, check=False)
-    assert done.returncode == 0, done.stderr
-    assert_same_run(case, reference[0])
+    assert_resume_gives(case, reference[0])
 
 
 def test_resume_after_kill_when_run_json_says_running(tmp_path, reference):
@@ -159,10 +162,7 @@ def test_resume_after_kill_when_run_json_says_running(tmp_path, reference):
     process.kill()
     process.communicate(timeout=60)
     assert json.loads((case / "output" / "run.json").read_text())["status"] == "running"
-    done = subprocess.run([str(FLOW), "run", str(case), "--resume", "--quiet"],
-                          capture_output=True, text=True, timeout=300, check=False)
-    assert done.returncode == 0, done.stderr
-    assert_same_run(case, reference[0])
+    assert_resume_gives(case, reference[0])
 
 
 def test_resume_of_a_finished_run_does_nothing(tmp_path, reference):
