@@ -147,7 +147,8 @@ def _run(args, stop: _StopFlag) -> int:
     if result.reason == "resumed-finished":
         print(f"finished: {result.message}", file=stream)
         return EXIT_OK
-    print(f"{result.status}: {result.message} ({result.snapshots} snapshots in "
+    written = f"{result.snapshots} snapshot{'' if result.snapshots == 1 else 's'}"
+    print(f"{result.status}: {result.message} ({written} in "
           f"{result.output_dir}, {result.wall_time:.1f} s)", file=stream)
     if result.status == "failed":
         return EXIT_FAILED

@@ -248,13 +248,18 @@ class Output:
         self.written = 0
         self.last_step = 0
 
-    def truncate_after(self, time: float) -> None:
-        """Drop everything later than ``time`` (resuming from the snapshot at ``time``)."""
+    def truncate_after(self, time: float, state_time: float | None = None) -> None:
+        """Drop everything later than ``time`` (resuming from the snapshot at ``time``).
+
+        A resume from a state whose snapshot is dropped (``state_time`` > ``time``) keeps the
+        events up to that state: the run continues after them and does not meet them again.
+        """
         self.series.truncate_after(time)
         if self.edges is not None:
             self.edges.truncate_after(time)
-        for table in (self.history, self.curve_table, self.events):
+        for table in (self.history, self.curve_table):
             table.truncate_after(time)
+        self.events.truncate_after(time if state_time is None else max(time, state_time))
 
     def points(self, snapshot: Snapshot) -> np.ndarray:
         """The VTP points: z = 0 in the plane, the surface height for a surface law."""
@@ -522,7 +527,7 @@ def run_case(
     files = Output(out, case, resume=resume,
                    area0=plan.total_area0 if resume else None) if write else None
     if files is not None and start is not None:
-        files.truncate_after(plan.keep_until)
+        files.truncate_after(plan.keep_until, plan.start.t)
     version = flow_version()
     started = _time.strftime("%Y-%m-%dT%H:%M:%S%z")
     wall0 = _time.perf_counter()
@@ -579,7 +584,9 @@ def run_case(
         result = evolve(case.state, case.law, case.tangential, case.time, cadence=case.cadence,
                         on_output=on_output, sample_times=sample_times, on_sample=on_sample,
                         on_event=files.event if files is not None else None, should_stop=stop,
-                        start=start, area0=plan.start.curve_data["area0"] if start else None,
+                        start=start,
+                        start_written=plan is None or plan.keep_until >= plan.start.t,
+                        area0=plan.start.curve_data["area0"] if start else None,
                         length0=plan.start.curve_data["length0"] if start else None,
                         poll_steps=poll_steps, turning=_turning(case, start),
                         on_progress=progress.update, topology=case.topology,

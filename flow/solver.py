@@ -329,6 +329,7 @@ def evolve(
     on_event: Callable[[Event], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
     start: Snapshot | None = None,
+    start_written: bool = True,
     area0: float | npt.ArrayLike | None = None,
     length0: float | npt.ArrayLike | None = None,
     check_intersections: bool = True,
@@ -363,6 +364,9 @@ def evolve(
     start : Snapshot
         Resume from this state (``t``, ``step``, ``index``, curves); its output is not
         repeated.
+    start_written : bool
+        Whether ``start`` is in the output. False when a resume dropped it (a state written
+        out of cadence, e.g. at a kill): it is then written again if the run ends there.
     area0 : float or array_like of shape (C,)
         Each curve's ``A0`` of the rule ``A / A0 < delta`` and of an area constraint (its area
         now when not given).
@@ -430,7 +434,7 @@ def evolve(
                          stepper.step if steps is None else steps, stepper.dt, index)
 
     # A resumed run starts from a snapshot already written: never write it again.
-    emitted: list[Snapshot] = [] if start is None else [start]
+    emitted: list[Snapshot] = [start] if start is not None and start_written else []
 
     def emit(s: Snapshot) -> None:
         emitted[:] = [s]

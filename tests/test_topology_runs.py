@@ -7,7 +7,9 @@ offset by t of the initial region. Two disks expanding merge; a dumbbell shrinki
 from __future__ import annotations
 
 import csv
+import json
 import math
+import shutil
 import signal
 import subprocess
 import sys
@@ -37,9 +39,13 @@ def union_area(t: float, d: float = 2.5) -> float:
     return 2 * math.pi * r**2 - lens
 
 
-def events_of(directory: Path) -> list[dict]:
-    with open(directory / "events.csv", newline="") as f:
+def table_of(file: Path) -> list[dict]:
+    with open(file, newline="") as f:
         return list(csv.DictReader(f))
+
+
+def events_of(directory: Path) -> list[dict]:
+    return table_of(directory / "events.csv")
 
 
 def assert_no_crossing(directory: Path) -> None:
@@ -167,18 +173,43 @@ def test_one_contour_segments_every_object(tmp_path):
     assert_no_crossing(out)
 
 
-def test_kill_and_resume_across_a_merge_give_the_uninterrupted_run(tmp_path):
-    args = ["--set", "time.end=0.35", "--set", "time.step=0.002", "--set", "output.every=0.01",
-            "--quiet"]
-    reference = tmp_path / "ref"
-    done = subprocess.run([str(FLOW), "run", str(CASES / "topology-two-disks-merge"),
-                           "--output", str(reference), *args], capture_output=True, text=True,
+MERGE_ARGS = ["--set", "time.end=0.35", "--set", "time.step=0.002", "--set",
+              "output.every=0.01", "--quiet"]
+
+
+def flow_run(out: Path, *extra: str) -> subprocess.CompletedProcess:
+    return subprocess.run([str(FLOW), "run", str(CASES / "topology-two-disks-merge"), "--output",
+                           str(out), *MERGE_ARGS, *extra], capture_output=True, text=True,
                           timeout=600, check=False)
+
+
+@pytest.fixture(scope="module")
+def merge_reference(tmp_path_factory) -> Path:
+    reference = tmp_path_factory.mktemp("merge") / "ref"
+    done = flow_run(reference)
     assert done.returncode == 0, done.stderr
-    merged_at = float(next(e for e in events_of(reference) if e["event"] == "merge")["time"])
+    return reference
+
+
+def assert_same_run(got_dir: Path, want_dir: Path) -> None:
+    want, got = read_series(want_dir), read_series(got_dir)
+    assert list(got.times) == list(want.times)
+    for i in range(len(want)):
+        np.testing.assert_allclose(got.points(i), want.points(i), rtol=0, atol=1e-12)
+        assert got.cell_array(i, "curve_id").tolist() == want.cell_array(i, "curve_id").tolist()
+    assert events_of(got_dir) == events_of(want_dir)
+    assert table_of(got_dir / "curves.csv") == table_of(want_dir / "curves.csv")
+    got, want = ([{k: v for k, v in row.items() if k != "wall_time"}
+                  for row in table_of(d / "history.csv")] for d in (got_dir, want_dir))
+    assert got == want
+
+
+def test_kill_and_resume_across_a_merge_give_the_uninterrupted_run(merge_reference, tmp_path):
+    merged_at = float(next(e for e in events_of(merge_reference)
+                           if e["event"] == "merge")["time"])
     out = tmp_path / "killed"
     process = subprocess.Popen([str(FLOW), "run", str(CASES / "topology-two-disks-merge"),
-                                "--output", str(out), *args], stdout=subprocess.PIPE,
+                                "--output", str(out), *MERGE_ARGS], stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 600
     while time.monotonic() < deadline and process.poll() is None:
@@ -188,16 +219,24 @@ def test_kill_and_resume_across_a_merge_give_the_uninterrupted_run(tmp_path):
         time.sleep(0.05)
     process.send_signal(signal.SIGKILL)
     process.communicate(timeout=60)
-    done = subprocess.run([str(FLOW), "run", str(CASES / "topology-two-disks-merge"),
-                           "--output", str(out), "--resume", *args], capture_output=True,
-                          text=True, timeout=600, check=False)
+    done = flow_run(out, "--resume")
     assert done.returncode == 0, done.stderr
-    want, got = read_series(reference), read_series(out)
-    assert list(got.times) == list(want.times)
-    for i in range(len(want)):
-        np.testing.assert_allclose(got.points(i), want.points(i), rtol=0, atol=1e-12)
-        assert got.cell_array(i, "curve_id").tolist() == want.cell_array(i, "curve_id").tolist()
-    assert events_of(out) == events_of(reference)
+    assert_same_run(out, merge_reference)
+
+
+def test_a_kill_after_the_end_state_was_written_resumes_to_the_same_series(merge_reference,
+                                                                           tmp_path):
+    # The end state t = 0.35 is written out of cadence (35 * 0.01 > 0.35 in floating point);
+    # a kill before run.json says "finished" leaves it as the last snapshot of a running run.
+    # The resume continues from it, takes no step, and must write it again.
+    out = tmp_path / "killed-at-the-end"
+    shutil.copytree(merge_reference, out)
+    record = json.loads((out / "run.json").read_text())
+    record.update(status="running", reason="running")
+    (out / "run.json").write_text(json.dumps(record))
+    done = flow_run(out, "--resume")
+    assert done.returncode == 0, done.stderr
+    assert_same_run(out, merge_reference)
 
 
 PVPYTHON_CELLS = r"""
