@@ -254,6 +254,16 @@ BAD = [
      r"output.directory = 'output/../../x': must stay inside the case directory"),
     ("output-case-directory", "output: {directory: .}\n" + TIME,
      r"output.directory = '.': must be a subdirectory of the case directory"),
+    # several curves: disjoint, or refused naming the two that cross and where
+    ("curves-overlap", "curves:\n  - {type: circle, points: 32}\n"
+     "  - {type: circle, points: 32, center: [1, 0]}\n" + TIME,
+     r"curves\[0\]: crosses curves\[1\] at \(0\.5, 0\.861173\): initial curves must be "
+     r"disjoint$"),
+    ("curves-third-crosses-second", "curves:\n  - {type: circle, radius: 0.5, points: 32}\n"
+     "  - {type: circle, points: 32, center: [4, 0]}\n"
+     "  - {type: ellipse, a: 2, b: 0.2, points: 64, center: [5, 0]}\n" + TIME,
+     r"curves\[1\]: crosses curves\[2\] at \([\d.]+, -?[\d.]+\): initial curves must be "
+     r"disjoint$"),
 ]
 
 DATA_FILES = ("coincident.csv", "two_points.csv", "figure_eight.csv", "not_numbers.csv",
@@ -292,6 +302,8 @@ def test_catalogue_ids_are_unique():
 
 @pytest.mark.parametrize(("text", "check"), [
     (GOOD, lambda c: c.x0.shape == (16, 2)),
+    ("curves:\n  - {type: circle, points: 32}\n  - {type: circle, radius: 0.5, points: 16}\n"
+     + TIME, lambda c: c.state.curves == 2),  # nested, not crossing
     ("curve: {type: file, file: square.csv}\n" + TIME, lambda c: c.x0.shape == (4, 2)),
     ("curve: {type: file, file: square.csv, points: 40}\n" + TIME,
      lambda c: c.x0.shape == (40, 2)),
@@ -299,7 +311,7 @@ def test_catalogue_ids_are_unique():
     ("time: {end: 1, step: '0.1 * N**-2'}\n", lambda c: math.isclose(c.time.step, 1e-5)),
     ("output: {directory: results/run1}\n" + TIME,
      lambda c: c.output_dir.parts[-2:] == ("results", "run1")),
-], ids=["circle", "file", "file-resampled", "image", "step-formula", "output-subdirectory"])
+], ids=["circle", "nested-curves", "file", "file-resampled", "image", "step-formula", "output-subdirectory"])
 def test_good_cases_load(tmp_path, text, check):
     case = load_case(make_case(tmp_path / "c", text))
     assert check(case)

@@ -408,3 +408,23 @@ def test_progress_lines_when_stderr_is_a_file(tmp_path):
     assert len(lines) >= 2, text
     assert "\r" not in text
     assert re.search(r"flow: t = [0-9.e-]+  step \d+ +[0-9.]+ %  ETA", lines[-1]), lines
+
+
+@pytest.mark.parametrize("steps", [7, 23])
+def test_reaching_max_steps_is_stopped_with_exit_code_4_and_resumes(tmp_path, steps):
+    case = tmp_path / "small"
+    case.mkdir()
+    (case / "case.yaml").write_text(CASE)
+    done = flow_cli("run", "small", "--quiet", "--set", f"time.max_steps={steps}", cwd=tmp_path)
+    assert done.returncode == 4, done.stderr
+    assert done.stderr.startswith(f"stopped: stopped at the maximum of {steps} steps "
+                                  "(time.max_steps)")
+    record = json.loads((case / "output" / "run.json").read_text())
+    assert (record["status"], record["reason"], record["steps"]) == ("stopped", "max-steps", steps)
+    assert read_series(case).field(-1, "step") == steps
+    again = flow_cli("run", "small", "--quiet", "--resume", "--set", f"time.max_steps={steps}",
+                     cwd=tmp_path)
+    assert again.returncode == 2 and "resume with a larger time.max_steps" in again.stderr
+    done = flow_cli("run", "small", "--quiet", "--resume", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert read_series(case).field(-1, "step") == 40

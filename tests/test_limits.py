@@ -999,3 +999,30 @@ def test_waits_on_an_external_scheduler_have_deadlines(tmp_path, base, monkeypat
         except subprocess.TimeoutExpired:
             scheduler.kill()
     assert "0 of 2 runs done" in (tmp_path / "output" / "table.md").read_text()
+
+
+def _nested(function: str, levels: int, inner: str) -> str:
+    for _ in range(levels):
+        inner = f"{function}({inner})"
+    return inner
+
+
+@pytest.mark.parametrize(("key", "text"), [
+    ("velocity.F", _nested("sign", 13, "x1")),
+    ("velocity.F", _nested("sign", 28, "x1")),
+    ("velocity.F", _nested("cbrt", 14, "x2")),
+    ("velocity.F", _nested("sign", 7, _nested("cbrt", 7, "x1"))),
+    ("velocity.w", _nested("sign", 14, "nu")),
+], ids=["sign-13", "sign-28", "cbrt-14", "sign-cbrt", "w-sign"])
+def test_expressions_that_grow_when_written_out_are_refused_before_compiling(
+        tmp_path, monkeypatch, key, text):
+    # sign and cbrt repeat their argument in the generated code: each level doubles the source.
+    # Under 100 characters each, these would compile for minutes or exhaust memory.
+    directory = write_case(tmp_path / "c", GOOD + "velocity: {law: expression, F: '0'}\n")
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(CaseError, match=rf"^--set: {key} = '.*': is too large when written out "
+                       r"\(\d+ characters > 200000\): simplify it$") as info:
+        load_case(directory, [f"{key}={text}"])
+    one_line(info.value)
+    small = _nested("sign", 4, "nu" if key == "velocity.w" else "x1")  # 8 times shorter
+    assert load_case(directory, [f"{key}={small}"]).resolved["velocity"][key[9:]] == small

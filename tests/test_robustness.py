@@ -113,8 +113,9 @@ def fresh(tmp_path: Path) -> Path:
     return case
 
 
-@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)],
-                         ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143),
+                                           (signal.SIGHUP, 129)],
+                         ids=["SIGINT", "SIGTERM", "SIGHUP"])
 def test_signal_stops_writes_the_current_state_and_resume_equals_uninterrupted(
         tmp_path, reference, sig, code):
     case = fresh(tmp_path)
@@ -149,10 +150,10 @@ def test_sigkill_at_random_moments_leaves_a_readable_series_and_resumes(tmp_path
         process.communicate(timeout=60)
         assert process.returncode == -signal.SIGKILL
         counts.append(assert_series_readable(case))
-        assert not [p for p in (case / "output").iterdir() if p.name.endswith(".tmp")
-                    and p.stat().st_size and False]
     assert counts[-1] < 61, "the run finished before the last kill: make LONG longer"
     assert_resume_gives(case, reference[0])
+    # A kill may leave a half-written temporary file; the resumes clean them up.
+    assert not [p.name for p in (case / "output").iterdir() if p.name.endswith(".tmp")]
 
 
 def test_resume_after_kill_when_run_json_says_running(tmp_path, reference):
