@@ -403,3 +403,21 @@ def test_the_law_module_compiles_the_moving_ends():
     assert namespace["end_position"](0, t, None) == pytest.approx(exact)
     assert namespace["end_velocity"](0, t, None) == (0.0, 1.0)
     assert all(math.isnan(v) for v in namespace["end_position"](1, t, None))
+
+
+def test_the_open_contour_finds_the_blob_outline_between_its_fixed_ends():
+    # cases/open-contour-image: the geodesic flow of Fig. 10 on an open curve with fixed ends
+    # pulls a half ellipse onto the outline r = 0.7 (1 + 0.12 cos 3 phi) of a blurred blob.
+    case = load_case("cases/open-contour-image")
+    result = evolve(case.state, case.law, case.tangential, case.time, ends=case.ends)
+    assert (result.status, result.reason) == ("finished", "stationary"), result.message
+    assert 0.3 < result.final.t < 2.0  # stationary at about t = 0.66, long before time.end
+    x, initial = result.final.x, case.state.curve(0)
+    np.testing.assert_array_equal(x[[0, -1]], initial[[0, -1]])  # the ends never move
+    phi = np.arctan2(x[:, 1], x[:, 0])
+    outline = 0.7 * (1 + 0.12 * np.cos(3 * phi))
+    pixel = 3.0 / 400
+    assert np.abs(np.hypot(*x.T) - outline).max() < 0.5 * pixel
+    assert np.all(x[1:-1, 0] > 0)  # the right side of the blob, where it started
+    assert np.abs(np.hypot(*initial.T) - 0.7 * (1 + 0.12 * np.cos(
+        3 * np.arctan2(initial[:, 1], initial[:, 0])))).max() > 50 * pixel
