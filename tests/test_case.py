@@ -311,7 +311,8 @@ def test_catalogue_ids_are_unique():
     ("time: {end: 1, step: '0.1 * N**-2'}\n", lambda c: math.isclose(c.time.step, 1e-5)),
     ("output: {directory: results/run1}\n" + TIME,
      lambda c: c.output_dir.parts[-2:] == ("results", "run1")),
-], ids=["circle", "nested-curves", "file", "file-resampled", "image", "step-formula", "output-subdirectory"])
+], ids=["circle", "nested-curves", "file", "file-resampled", "image", "step-formula",
+        "output-subdirectory"])
 def test_good_cases_load(tmp_path, text, check):
     case = load_case(make_case(tmp_path / "c", text))
     assert check(case)
