@@ -399,9 +399,6 @@ def evolve(
     -------
     EvolveResult
     """
-    from flow.kernels import find_intersection_of
-    from flow.stepper import Stepper
-
     wall0 = _time.perf_counter()
     oriented = True
     if start is not None:
@@ -410,167 +407,209 @@ def evolve(
         state = x0
     else:
         state, oriented = _single_curve(x0)
-    tc = time_control
-    vanish = max(float(tc.stop_area_ratio), float(tc.vanish_area_ratio))
-    loop_control = TimeControl(**{**tc.__dict__, "stop_area_ratio": vanish})
-    if area0 is not None:
-        area0 = np.broadcast_to(np.asarray(area0, dtype=float), (state.curves,))
-    if length0 is not None:
-        length0 = np.broadcast_to(np.asarray(length0, dtype=float), (state.curves,))
-    t, step, index, dt = (0.0, 0, 0, 0.0) if start is None else (
-        start.t, start.step, start.index, start.dt)
-    stepper = Stepper(state, law, tangential, loop_control, t=t, step=step, dt=dt,
-                      area0=area0, length0=length0, turning=turning, topology=topology,
-                      ends=ends)
-    samples = np.asarray(sorted(float(s) for s in sample_times), dtype=float)
-    next_sample = int(np.searchsorted(samples, t, side="right")) if start is not None else 0
-    events: list[Event] = []
-
-    def next_output_time(i: int) -> float:
-        return (i + 1) * cadence.every if cadence.every else math.inf
-
-    def snapshot(x=None, ts=None, steps=None) -> Snapshot:
-        return _snapshot(stepper, stepper.x if x is None else x, stepper.t if ts is None else ts,
-                         stepper.step if steps is None else steps, stepper.dt, index)
-
-    # A resumed run starts from a snapshot already written: never write it again.
-    emitted: list[Snapshot] = [start] if start is not None and start_written else []
-
-    def emit(s: Snapshot) -> None:
-        emitted[:] = [s]
-        if on_output is not None:
-            on_output(s)
-
-    if start is None:
-        emit(snapshot())
-    code = codes.REACHED
-    reason = "end"
-    chunk = poll_steps or 1
+    run = _Loop(state, law, tangential, time_control, cadence=cadence, start=start,
+                start_written=start_written, area0=area0, length0=length0, turning=turning,
+                topology=topology, ends=ends, sample_times=sample_times, on_output=on_output,
+                on_sample=on_sample, on_event=on_event, should_stop=should_stop,
+                on_progress=on_progress, check_intersections=check_intersections,
+                poll_seconds=poll_seconds, poll_steps=poll_steps)
     if on_start is not None:
         on_start()
-    while True:
-        target = min(next_output_time(index), tc.end)
-        if next_sample < samples.size:
-            target = min(target, samples[next_sample])
+    while run.advance():
+        pass
+    status, message, final = run.finish()
+    stepper = run.stepper
+    return EvolveResult(status=status, reason=run.reason, message=message, final=final,
+                        steps=stepper.step, wall_time=_time.perf_counter() - wall0,
+                        oriented=oriented,
+                        extras={"area0": stepper.area0,
+                                "length0": stepper.curves.stats[:, codes.LENGTH0].copy()},
+                        events=run.events)
+
+
+class _Loop:
+    """The driver's state between returns from the compiled loop (:meth:`advance` once each).
+
+    It owns the :class:`~flow.stepper.Stepper` and decides, after each return, what the run
+    does: report a sample or a snapshot, change the topology, drop a vanished curve, look for
+    crossings, or end (with the reason that :meth:`finish` turns into status and message).
+    """
+
+    def __init__(self, state: State, law, tangential, tc: TimeControl, *, cadence: Cadence,
+                 start: Snapshot | None, start_written: bool, area0, length0, turning,
+                 topology, ends, sample_times, on_output, on_sample, on_event, should_stop,
+                 on_progress, check_intersections: bool, poll_seconds: float,
+                 poll_steps: int | None) -> None:
+        from flow.kernels import find_intersection_of
+        from flow.stepper import Stepper
+
+        self.find_intersection = find_intersection_of
+        self.vanish = max(float(tc.stop_area_ratio), float(tc.vanish_area_ratio))
+        loop_control = TimeControl(**{**tc.__dict__, "stop_area_ratio": self.vanish})
+        if area0 is not None:
+            area0 = np.broadcast_to(np.asarray(area0, dtype=float), (state.curves,))
+        if length0 is not None:
+            length0 = np.broadcast_to(np.asarray(length0, dtype=float), (state.curves,))
+        t, step, self.index, dt = (0.0, 0, 0, 0.0) if start is None else (
+            start.t, start.step, start.index, start.dt)
+        self.stepper = Stepper(state, law, tangential, loop_control, t=t, step=step, dt=dt,
+                               area0=area0, length0=length0, turning=turning,
+                               topology=topology, ends=ends)
+        self.law, self.tc, self.cadence = law, tc, cadence
+        self.samples = np.asarray(sorted(float(s) for s in sample_times), dtype=float)
+        self.next_sample = (int(np.searchsorted(self.samples, t, side="right"))
+                            if start is not None else 0)
+        self.on_output, self.on_sample, self.on_event = on_output, on_sample, on_event
+        self.should_stop, self.on_progress = should_stop, on_progress
+        self.check_intersections = check_intersections
+        self.poll_seconds, self.poll_steps = poll_seconds, poll_steps
+        self.events: list[Event] = []
+        # A resumed run starts from a snapshot already written: never write it again.
+        self.emitted: list[Snapshot] = [start] if start is not None and start_written else []
+        self.code, self.reason, self.crossing = codes.REACHED, "end", None
+        self.chunk = poll_steps or 1
+        if start is None:
+            self.emit(self.snapshot())
+
+    def next_output_time(self, i: int) -> float:
+        return (i + 1) * self.cadence.every if self.cadence.every else math.inf
+
+    def snapshot(self, x=None, ts=None, steps=None) -> Snapshot:
+        stepper = self.stepper
+        return _snapshot(stepper, stepper.x if x is None else x, stepper.t if ts is None else ts,
+                         stepper.step if steps is None else steps, stepper.dt, self.index)
+
+    def emit(self, s: Snapshot) -> None:
+        self.emitted[:] = [s]
+        if self.on_output is not None:
+            self.on_output(s)
+
+    def advance(self) -> bool:
+        """Run the compiled loop to the next target and act on why it returned; False: end."""
+        stepper, tc, samples = self.stepper, self.tc, self.samples
+        target = min(self.next_output_time(self.index), tc.end)
+        if self.next_sample < samples.size:
+            target = min(target, samples[self.next_sample])
         land = target == tc.end
         budget = tc.max_steps - stepper.step
         limit = "max-steps"
-        every_steps = cadence.every_steps
+        every_steps = self.cadence.every_steps
         if every_steps and every_steps - stepper.step % every_steps <= budget:
             budget = every_steps - stepper.step % every_steps
             limit = "output"
-        if chunk < budget:
-            budget = chunk
+        if self.chunk < budget:
+            budget = self.chunk
             limit = "poll"
         started = _time.perf_counter()
-        code = stepper.advance(target, land, budget)
+        code = self.code = stepper.advance(target, land, budget)
         # Return to Python about every poll_seconds: grow or shrink the chunk of steps.
         spent = _time.perf_counter() - started
-        if limit == "poll" and not poll_steps:
-            chunk = max(1, int(chunk * min(4.0, poll_seconds / max(spent, 1e-9))))
+        if limit == "poll" and not self.poll_steps:
+            self.chunk = max(1, int(self.chunk * min(4.0, self.poll_seconds / max(spent, 1e-9))))
         if code < 0:
-            break
+            return False
         if code == codes.TOPOLOGY:
-            changed = _change_topology(stepper, on_event, events)
+            changed = _change_topology(stepper, self.on_event, self.events)
             if stepper.state.curves == 0:
-                code, reason = codes.STOP_AREA, "vanished"
+                self.code, self.reason = codes.STOP_AREA, "vanished"
                 stepper.set_state(changed)  # the last curves, for the final snapshot
-                break
-            continue
-        if on_progress is not None:
+                return False
+            return True
+        if self.on_progress is not None:
             stats = stepper.curves.stats
-            on_progress(stepper.t, stepper.step,
-                        float(np.max(stats[:, codes.AREA] / stats[:, codes.AREA0])))
+            self.on_progress(stepper.t, stepper.step,
+                             float(np.max(stats[:, codes.AREA] / stats[:, codes.AREA0])))
         # Crossings are looked for in every state that is reported (a sample, a snapshot,
         # the end), not at every return to Python: a search costs about as much as a step.
         reported = (code in (codes.STOP_AREA, codes.STOP_STATIONARY)
                     or (code == codes.MAX_STEPS and limit != "poll")
-                    or stepper.t >= tc.end or stepper.t >= next_output_time(index)
-                    or (next_sample < samples.size and stepper.t >= samples[next_sample]))
-        if check_intersections and reported:
-            i, j = find_intersection_of(stepper.x, stepper.state.offsets,
-                                        stepper.state.closed)
+                    or stepper.t >= tc.end or stepper.t >= self.next_output_time(self.index)
+                    or (self.next_sample < samples.size
+                        and stepper.t >= samples[self.next_sample]))
+        if self.check_intersections and reported:
+            i, j = self.find_intersection(stepper.x, stepper.state.offsets,
+                                          stepper.state.closed)
             if i >= 0:
-                code = -100
-                crossing = (i, j)
-                break
-        while next_sample < samples.size and stepper.t >= samples[next_sample]:
-            if on_sample is not None:
-                on_sample(next_sample, snapshot())
-            next_sample += 1
+                self.code = -100
+                self.crossing = (i, j)
+                return False
+        while self.next_sample < samples.size and stepper.t >= samples[self.next_sample]:
+            if self.on_sample is not None:
+                self.on_sample(self.next_sample, self.snapshot())
+            self.next_sample += 1
         if code == codes.STOP_AREA:
             c = stepper.failure[0]
             if stepper.state.curves > 1:
                 event = Event(stepper.t, stepper.step, "vanish", (int(stepper.state.ids[c]),))
-                events.append(event)
-                if on_event is not None:
-                    on_event(event)
+                self.events.append(event)
+                if self.on_event is not None:
+                    self.on_event(event)
                 stepper.remove([c])
-                continue
-            reason = "area-ratio" if tc.stop_area_ratio >= vanish else "vanished"
-            break
+                return True
+            self.reason = "area-ratio" if tc.stop_area_ratio >= self.vanish else "vanished"
+            return False
         if code == codes.STOP_STATIONARY:
-            reason = "stationary"
-            break
+            self.reason = "stationary"
+            return False
         if code == codes.MAX_STEPS and limit == "max-steps":
-            reason = "max-steps"
-            break
+            self.reason = "max-steps"
+            return False
         if stepper.t >= tc.end:
-            reason = "end"
-            break
-        if stepper.t >= next_output_time(index) or (code == codes.MAX_STEPS
-                                                    and limit == "output"):
-            index += 1
+            self.reason = "end"
+            return False
+        if stepper.t >= self.next_output_time(self.index) or (code == codes.MAX_STEPS
+                                                              and limit == "output"):
+            self.index += 1
             # A step longer than `every` passes several output times: one snapshot for all.
-            while stepper.t >= next_output_time(index):
-                index += 1
-            emit(snapshot())
-        if should_stop is not None and should_stop():
-            reason = "user"
-            break
-    t, step = stepper.t, stepper.step
-    values = dict(t=t, step=step, ratio=tc.stop_area_ratio, vanish=vanish,
-                  stationary=tc.stop_stationary, when=f"at step {step}, t = {t:.6g}",
-                  open="" if np.all(stepper.state.closed) else
-                  "; of an open curve |A - A_prev| / L^2")
-    if code < 0:
-        if code == -100:
-            reason = "self-intersection"
-            # Crossings are checked at output times: the last snapshot is the last good one.
-            final = emitted[0] if emitted else snapshot()
-            values["crossing"] = _crossing(stepper.state, *crossing)
-        else:
-            reason = _FAILURES[code]
-            curve, info = stepper.failure
-            values.update(info=info, what=_which(stepper.state, curve), where="",
-                          r_min=float(stepper.row(codes.R).min()),
-                          expected=_expected(stepper, curve))
-            if reason == "nonfinite" and info >= 0:
-                values["where"] = f" at vertex {int(info)}"
-            left = _off_the_surface(law, stepper)
-            if reason == "nonfinite" and left is not None:
-                reason = "off-surface"
-                values["where"] = left
-            if code == codes.FAIL_STEP or step == 0:
-                # The current state passed its checks; only the next step could not be taken.
-                final = snapshot()
+            while stepper.t >= self.next_output_time(self.index):
+                self.index += 1
+            self.emit(self.snapshot())
+        if self.should_stop is not None and self.should_stop():
+            self.reason = "user"
+            return False
+        return True
+
+    def finish(self) -> tuple[str, str, Snapshot]:
+        """Status, message and final snapshot of the run (written unless it already was)."""
+        stepper, tc, code = self.stepper, self.tc, self.code
+        t, step = stepper.t, stepper.step
+        values = dict(t=t, step=step, ratio=tc.stop_area_ratio, vanish=self.vanish,
+                      stationary=tc.stop_stationary, when=f"at step {step}, t = {t:.6g}",
+                      open="" if np.all(stepper.state.closed) else
+                      "; of an open curve |A - A_prev| / L^2")
+        if code < 0:
+            if code == -100:
+                self.reason = "self-intersection"
+                # Crossings are checked at output times: the last snapshot is the last good one.
+                final = self.emitted[0] if self.emitted else self.snapshot()
+                values["crossing"] = _crossing(stepper.state, *self.crossing)
             else:
-                final = snapshot(x=stepper.x_prev, ts=t - stepper.dt, steps=step - 1)
-        status, message = _message(reason, **values)
-    else:
-        status, message = _message(reason, **values)
-        final = snapshot()
-    if not emitted or emitted[0].step != final.step:
-        index += 1
-        final.index = index
-        emit(final)
-    else:
-        final = emitted[0]
-    return EvolveResult(status=status, reason=reason, message=message, final=final, steps=step,
-                        wall_time=_time.perf_counter() - wall0, oriented=oriented,
-                        extras={"area0": stepper.area0,
-                                "length0": stepper.curves.stats[:, codes.LENGTH0].copy()},
-                        events=events)
+                self.reason = _FAILURES[code]
+                curve, info = stepper.failure
+                values.update(info=info, what=_which(stepper.state, curve), where="",
+                              r_min=float(stepper.row(codes.R).min()),
+                              expected=_expected(stepper, curve))
+                if self.reason == "nonfinite" and info >= 0:
+                    values["where"] = f" at vertex {int(info)}"
+                left = _off_the_surface(self.law, stepper)
+                if self.reason == "nonfinite" and left is not None:
+                    self.reason = "off-surface"
+                    values["where"] = left
+                if code == codes.FAIL_STEP or step == 0:
+                    # The current state passed its checks; only the next step could not be taken.
+                    final = self.snapshot()
+                else:
+                    final = self.snapshot(x=stepper.x_prev, ts=t - stepper.dt, steps=step - 1)
+        else:
+            final = self.snapshot()
+        status, message = _message(self.reason, **values)
+        if not self.emitted or self.emitted[0].step != final.step:
+            self.index += 1
+            final.index = self.index
+            self.emit(final)
+        else:
+            final = self.emitted[0]
+        return status, message, final
 
 
 def _off_the_surface(law, stepper) -> str | None:
