@@ -77,8 +77,8 @@ def test_grim_reaper_converges_at_second_order():
     assert min(eocs) >= 1.9, table
 
 
-@pytest.mark.slow
 def test_grim_reaper_converges_at_second_order_to_n_256():
+    # The table (N = 64 -> 128 -> 256), in the default run: about 15 s.
     eocs, table = _grim_eoc([64, 128, 256])
     assert min(eocs) >= 1.9, table
 
