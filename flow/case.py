@@ -20,11 +20,9 @@ from __future__ import annotations
 
 import contextlib
 import copy
-import difflib
 import io
 import math
 import re
-import reprlib
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -34,51 +32,43 @@ from typing import Any, ClassVar
 import numpy as np
 import yaml
 
-from flow import exact, laws
+from flow import laws
 from flow.errors import CaseError, ExpressionError, FlowError, GeometryError
 from flow.expr import parse_expression
 from flow.geometry import prepare_polygon
+# The schema's names are also flow.case's (they were defined here before flow.schema).
+from flow.schema import (  # noqa: F401 - re-exported
+    EDGE_FIELDS,
+    ENDS,
+    MAX_COORDINATE,
+    MAX_CURVES,
+    MAX_INT,
+    MAX_NESTING,
+    MAX_NODES,
+    MAX_POINTS,
+    MAX_SNAPSHOTS,
+    MAX_STEPS,
+    MIN_SIZE,
+    POINT_FIELDS,
+    SCHEMA,
+    SECTIONS,
+    TOP_LEVEL,
+    Key,
+    case_error,
+    check_structure,
+    curve_sections,
+    display_path,
+    exact_solution_of,
+    resolve_case,
+    shown,
+)
 from flow.laws import NormalVelocity
 from flow.solver import Cadence, TimeControl, TopologyControl
 from flow.state import State, orient_by_nesting
-from flow.surfaces import SURFACE_VARIABLES, first_undefined
+from flow.surfaces import first_undefined
 from flow.tangential import Tangential, shape_function
 
 CASE_FILE = "case.yaml"
-
-POINT_FIELDS = ("curvature", "tangential_velocity", "local_length", "relative_local_length",
-                "normal_velocity", "tangent_angle", "normal")
-EDGE_FIELDS = ("edge_length", "edge_curvature", "edge_normal_velocity", "edge_tangent_angle")
-
-CURVE_TYPES = ("circle", "ellipse", "fig3-left", "fig3-right", "parametric", "file", "exact",
-               "segment", "arc")
-#: Exact solutions a case can start from (``curve.type: exact``), see :func:`exact_solution_of`.
-EXACT_CURVES = ("angenent-oval", "wulff", "abresch-langer")
-#: Curve types that are always closed, and always open.
-CLOSED_TYPES = ("circle", "ellipse", "fig3-left", "fig3-right", "exact")
-OPEN_TYPES = ("segment", "arc")
-END_CONDITIONS = ("fixed", "moving", "slide")
-WALLS = ("line", "circle")
-PLACEMENTS = ("uniform", "shape-function", "crystalline")
-SHAPES = ("uniform", "smoothed", "abs", "power", "sqrt", "expression")
-TANGENTIAL_KINDS = ("none", "curvature-adjusted", "crystalline")
-EDGE_DETECTORS = ("inverse-quadratic", "exponential")
-
-#: Most vertices a curve may have (the self-intersection check is O(N^2)).
-MAX_POINTS = 1_000_000
-#: Most curves a case may list under ``curves``.
-MAX_CURVES = 10_000
-#: Largest integer for a step count (the compiled loop counts in int64).
-MAX_INT = 10**15
-#: Largest ``|coordinate|`` of the initial curve, a centre or the image domain, and largest
-#: radius or semi-axis (far beyond the paper's O(1) curves; keeps lengths and areas finite).
-MAX_COORDINATE = 1e6
-#: Smallest radius, semi-axis, extent of the initial curve and side of the image domain.
-MIN_SIZE = 1e-6
-#: Most time steps a run may need: time.end / time.step for a fixed step, and time.max_steps.
-MAX_STEPS = 10**9
-#: Most snapshots a run may write: time.end / output.every, or the steps / output.every_steps.
-MAX_SNAPSHOTS = 100_000
 
 # The test curves of Fig. 3 (Section 6), as expressions in u.
 FIG3 = {
@@ -89,221 +79,6 @@ FIG3 = {
                    "+ 0.4*sin(2*(1.5*cos(2*pi*u))**2) + 0.1*sin(3*exp(-1.5*cos(2*pi*u))))"),
 }
 
-
-@dataclass(frozen=True)
-class Key:
-    """One key of a section: its kind, default, the rule and where it applies.
-
-    ``kind`` is one of ``number``, ``int``, ``str``, ``choice``, ``expr``, ``formula``,
-    ``step``, ``pair``, ``box``, ``path``, ``bool``, ``fields``, ``text``, ``ends`` (the
-    ``start`` and ``end`` sections of :data:`ENDS`).
-    ``applies`` maps a selector key of the section to the values it applies for (and the
-    key applies only where its selector does).
-    """
-
-    kind: str
-    default: Any = None
-    doc: str = ""
-    low: float | None = None
-    high: float | None = None
-    low_open: bool = False
-    high_open: bool = False
-    choices: tuple[str, ...] = ()
-    variables: tuple[str, ...] = ()
-    applies: tuple[str, tuple[str, ...]] | None = None
-
-
-def _only(selector: str, *values: str) -> tuple[str, tuple[str, ...]]:
-    return (selector, values)
-
-
-SCHEMA: dict[str, dict[str, Key]] = {
-    "curve": {
-        "type": Key("choice", "ellipse", "initial curve", choices=CURVE_TYPES),
-        "closed": Key("bool", True, "false: an open curve from its first to its last point, "
-                      "with the end conditions curve.ends (N points, N - 1 edges)"),
-        "points": Key("int", 100, "number of vertices N (for a file: default its own count)",
-                      low=3, high=MAX_POINTS),
-        "radius": Key("number", 1.0, "radius of the circle or arc", low=MIN_SIZE,
-                      high=MAX_COORDINATE, applies=_only("type", "circle", "arc")),
-        "center": Key("pair", [0.0, 0.0], "centre of the circle, ellipse or arc",
-                      applies=_only("type", "circle", "ellipse", "arc")),
-        "angles": Key("pair", [0.0, 90.0], "first and last angle of the arc, degrees "
-                      "(counter-clockwise if the last is larger)", applies=_only("type", "arc")),
-        "from": Key("pair", None, "first point of the segment", applies=_only("type", "segment")),
-        "to": Key("pair", None, "last point of the segment", applies=_only("type", "segment")),
-        "a": Key("number", 3.0, "semi-axis along x1", low=MIN_SIZE, high=MAX_COORDINATE,
-                 applies=_only("type", "ellipse")),
-        "b": Key("number", 1.0, "semi-axis along x2", low=MIN_SIZE, high=MAX_COORDINATE,
-                 applies=_only("type", "ellipse")),
-        "x1": Key("expr", None, "x1(u), u in [0, 1]", variables=("u",),
-                  applies=_only("type", "parametric")),
-        "x2": Key("expr", None, "x2(u), u in [0, 1]", variables=("u",),
-                  applies=_only("type", "parametric")),
-        "file": Key("path", None, "points: CSV/TXT (a header names x1, x2 or x, y), or a "
-                    "polyline mesh", applies=_only("type", "file")),
-        "exact": Key("choice", "angenent-oval", "exact solution (flow.exact) sampled at t0; "
-                     "z(u): arc length fraction", choices=EXACT_CURVES,
-                     applies=_only("type", "exact")),
-        "t0": Key("number", 0.0, "time of the exact solution at the start of the run "
-                  "(angenent-oval: < 0; wulff: < 1/2, size sqrt(1 - 2 t0))",
-                  applies=_only("type", "exact")),
-        "sigma": Key("expr", exact.FIG8_SIGMA, "anisotropy sigma(nu) of the Wulff shape",
-                     variables=("nu",), applies=_only("exact", "wulff")),
-        "m": Key("int", 2, "turning number m of the Abresch-Langer curve (m, n)", low=1,
-                 high=50, applies=_only("exact", "abresch-langer")),
-        "n": Key("int", 3, "n of the Abresch-Langer curve (m, n): n petals", low=1, high=100,
-                 applies=_only("exact", "abresch-langer")),
-        "embedded": Key("bool", True, "the curve is simple: its self-intersections are refused "
-                        "at t = 0 and a breakdown later; false for a curve that crosses itself "
-                        "(an Abresch-Langer curve): no self-intersection checks"),
-        "spacing": Key("formula", None, "target edge length (a number, or a formula in L, "
-                       "the curve's initial length, e.g. L/200): points are inserted and "
-                       "removed to keep N close to L/spacing (the run uses the smallest of "
-                       "its curves' spacings); unset: N stays fixed", variables=("L",)),
-        "turning_number": Key("int", None, "the total turning of the tangent in units of 2 pi "
-                              "that the run keeps (default: the initial curve's own)", low=1,
-                              high=1000),
-        "placement": Key("choice", "uniform",
-                         "uniform: x_i = z(i/N); shape-function: r_phi = 1; crystalline: Fig. 1d",
-                         choices=PLACEMENTS),
-        "placement_shape": Key("choice", "power", "shape function of the placement",
-                               choices=SHAPES, applies=_only("placement", "shape-function")),
-        "placement_epsilon": Key("number", 0.0, "epsilon of the placement shape function",
-                                 low=0, applies=_only("placement", "shape-function")),
-        "placement_p": Key("number", 2.0 / 3.0, "p of the placement shape function |k|^p",
-                           low=0, low_open=True, applies=_only("placement", "shape-function")),
-        "placement_phi": Key("expr", None, "placement shape function as an expression in k",
-                             variables=("k",), applies=_only("placement", "shape-function")),
-        "ends": Key("ends", None, "end conditions of an open curve: start (first point) and "
-                    "end (last point), each a section of the keys of curve.ends.start below "
-                    "(default: both fixed)", applies=("closed", (False,))),
-    },
-    "velocity": {
-        "law": Key("choice", "curvature", "normal velocity law", choices=tuple(laws.LAWS)),
-        "gamma": Key("number", 1.0, "exponent of the power law", low=0, low_open=True,
-                     applies=_only("law", "power")),
-        "epsilon": Key("number", 1e-3, "regularization of |k|^-1 for sublinear laws (Remark 1)",
-                       low=0, low_open=True, applies=_only("law", "power", "affine")),
-        "w": Key("expr", None, "w(x1, x2, nu, k)", variables=laws.W_VARIABLES,
-                 applies=_only("law", "anisotropic", "forced", "expression")),
-        "F": Key("expr", None, "F(x1, x2, nu); for surface: the force on the surface",
-                 variables=laws.F_VARIABLES,
-                 applies=_only("law", "forced", "position", "expression", "surface")),
-        "z": Key("expr", None, "height z(x1, x2) of the graph surface the curve lies on",
-                 variables=SURFACE_VARIABLES, applies=_only("law", "surface")),
-        "force": Key("choice", None, "a force of Fig. 9 (instead of F)",
-                     choices=tuple(laws.FORCES), applies=_only("law", "position")),
-        "p": Key("number", None, "p of the Fig. 9 force", applies=_only("law", "position")),
-        "q": Key("number", None, "q of the Fig. 9 force", applies=_only("law", "position")),
-        "image": Key("path", None, "image file (grayscale; white object on black)",
-                     applies=_only("law", "geodesic", "sharp-image")),
-        "domain": Key("box", [-1.5, 1.5, -1.5, 1.5], "rectangle x1min, x1max, x2min, x2max",
-                      applies=_only("law", "geodesic", "sharp-image")),
-        "invert": Key("bool", False, "use 1 - I (for a dark object on white)",
-                      applies=_only("law", "geodesic", "sharp-image")),
-        "edge": Key("choice", "inverse-quadratic", "f(s) = 1/(1+s^2) or exp(-s)",
-                    choices=EDGE_DETECTORS, applies=_only("law", "geodesic")),
-        "smoothing": Key("number", 0.02, "Gaussian smoothing of I before the gradient (length)",
-                         low=0, applies=_only("law", "geodesic")),
-        "edge_scale": Key("number", 1.0, "s = |grad I| / edge_scale", low=0, low_open=True,
-                          applies=_only("law", "geodesic")),
-        "F_max": Key("number", 30.0, "force on black (background)",
-                     applies=_only("law", "sharp-image")),
-        "F_min": Key("number", -30.0, "force on white (object)",
-                     applies=_only("law", "sharp-image")),
-    },
-    "tangential": {
-        "kind": Key("choice", "curvature-adjusted", "tangential velocity",
-                    choices=TANGENTIAL_KINDS),
-        "shape": Key("choice", "smoothed", "shape function phi", choices=SHAPES,
-                     applies=_only("kind", "curvature-adjusted")),
-        "epsilon": Key("number", 0.1, "eps of smoothed (in [0, 1]) or sqrt (> 0)", low=0,
-                       applies=_only("kind", "curvature-adjusted")),
-        "p": Key("number", 2.0 / 3.0, "p of |k|^p", low=0, low_open=True,
-                 applies=_only("kind", "curvature-adjusted")),
-        "phi": Key("expr", None, "phi(k) for shape: expression", variables=("k",),
-                   applies=_only("kind", "curvature-adjusted")),
-        "kappa1": Key("number", 100.0, "omega = kappa1 + kappa2 <k beta>", low=0,
-                      applies=_only("kind", "curvature-adjusted")),
-        "kappa2": Key("number", 100.0, "omega = kappa1 + kappa2 <k beta>", low=0,
-                      applies=_only("kind", "curvature-adjusted")),
-    },
-    "time": {
-        "step": Key("step", "0.1 * N**-2", "fixed step (number or formula in N) or 'adaptive'"),
-        "lambda": Key("number", 1.0, "lambda of the adaptive step (5.1)", low=0, low_open=True),
-        "end": Key("number", None, "end time (the last step lands on it)", low=0),
-        "stop_area_ratio": Key("formula", None, "a curve with A/A0 below this vanishes; the run "
-                               "stops when none is left (formula in N, tau)",
-                               variables=("N", "tau")),
-        "vanish_area_ratio": Key("number", 1e-6, "a curve whose area falls below this fraction "
-                                 "of its initial area vanishes (always on)", low=0, high=1),
-        "stop_stationary": Key("formula", None,
-                               "stop when |A/A_prev - 1| and |L/L_prev - 1| < this",
-                               variables=("N", "tau")),
-        "max_steps": Key("int", 100_000_000, "give up after this many steps", low=1,
-                         high=MAX_STEPS),
-        "collapse_ratio": Key("number", 1e-6, "an edge below this * L/N is a breakdown",
-                              low=0, low_open=True),
-        "min_step": Key("number", 1e-14, "an adaptive step below this is a breakdown",
-                        low=0, low_open=True),
-        "tolerance": Key("number", None, "choose each step by its local error: the largest "
-                         "normal distance between one step and two half steps stays below "
-                         "this length (second order in time, bounded by the step (5.1); "
-                         "time.step is the first guess)", low=1e-12, high=1.0),
-    },
-    "topology": {
-        "split": Key("bool", False, "a self-contact splits a curve into two closed curves"),
-        "merge": Key("bool", False, "a contact of two curves merges them into one"),
-        "distance": Key("number", 0.5, "contact distance, a fraction of the shorter of the two "
-                        "edges", low=0, low_open=True, high=10),
-        "min_points": Key("int", 4, "a curve with fewer points vanishes (with split or merge)",
-                          low=3, high=MAX_POINTS),
-        "min_area": Key("number", None, "a curve with a smaller area vanishes (default: half "
-                        "the initial mean edge length squared)", low=0),
-        "tolerance": Key("number", 0.1, "resample a curve when N is off L/spacing by more "
-                         "than this fraction (with curve.spacing)", low=0, low_open=True,
-                         high=1),
-    },
-    "output": {
-        "every": Key("number", None, "snapshot every this much simulation time (tau-hat)",
-                     low=0, low_open=True),
-        "every_steps": Key("int", None, "snapshot every this many steps", low=1,
-                           high=MAX_INT),
-        "fields": Key("fields", list(POINT_FIELDS), "point arrays written to each VTP"),
-        "directory": Key("path", "output", "output directory, inside the case directory"),
-        "compression": Key("choice", "lz4", "compression of the VTP files (ParaView reads all)",
-                           choices=("lz4", "zlib", "none")),
-        "edges": Key("bool", True, "also write edges.pvd: one line cell per edge with the "
-                     "edge quantities as cell data"),
-    },
-}
-
-#: The keys of ``curve.ends.start`` and ``curve.ends.end`` (one end of an open curve).
-ENDS: dict[str, Key] = {
-    "condition": Key("choice", "fixed", "fixed: the end stays; moving: it follows x1(t), "
-                     "x2(t); slide: it moves along a wall it meets at a contact angle",
-                     choices=END_CONDITIONS),
-    "x1": Key("expr", None, "x1(t) of a moving end", variables=("t",),
-              applies=_only("condition", "moving")),
-    "x2": Key("expr", None, "x2(t) of a moving end", variables=("t",),
-              applies=_only("condition", "moving")),
-    "wall": Key("choice", "line", "the wall of a slide end", choices=WALLS,
-                applies=_only("condition", "slide")),
-    "point": Key("pair", None, "a point of the wall line", applies=_only("wall", "line")),
-    "direction": Key("pair", None, "the direction of the wall line",
-                     applies=_only("wall", "line")),
-    "center": Key("pair", None, "the centre of the wall circle", applies=_only("wall", "circle")),
-    "radius": Key("number", None, "the radius of the wall circle", low=0, low_open=True,
-                  applies=_only("wall", "circle")),
-    "angle": Key("number", 90.0, "contact angle between the curve and the wall, degrees, "
-                 "measured on the side of the curve's normal (90: a Neumann condition)",
-                 low=0, low_open=True, high=180, high_open=True,
-                 applies=_only("condition", "slide")),
-}
-
-TOP_LEVEL = {"name": Key("text", None, "a title"), "description": Key("text", None, "notes")}
-SECTIONS = tuple(SCHEMA)
 
 
 @dataclass(frozen=True, eq=False)
@@ -365,66 +140,6 @@ class Case:
         return any(self.reversed_curves)
 
 
-def _display(path: Path) -> str:
-    try:
-        return str(path.resolve().relative_to(Path.cwd().resolve()))
-    except ValueError:
-        return str(path)
-
-
-class _Shown:
-    """A long value shown abbreviated in a message (its ``repr`` is cut short)."""
-
-    def __init__(self, text: str) -> None:
-        self.text = text
-
-    def __repr__(self) -> str:
-        return self.text
-
-
-_REPR = reprlib.Repr()
-_REPR.maxlevel, _REPR.maxdict, _REPR.maxlist, _REPR.maxtuple = 3, 4, 6, 6
-_REPR.maxstring, _REPR.maxother, _REPR.maxlong = 60, 60, 40
-MAX_SHOWN = 80
-
-
-def _shown(value: Any) -> Any:
-    """``value``, or a stand-in whose ``repr`` is at most about :data:`MAX_SHOWN` characters."""
-    if value is ... or value is None or isinstance(value, (bool, float)):
-        return value
-    if isinstance(value, int) and abs(value) < 10**30:
-        return value
-    if isinstance(value, str) and len(value) <= MAX_SHOWN:
-        return value
-    if isinstance(value, int):
-        return _Shown(f"<an integer of about {int(value.bit_length() * 0.30103) + 1} digits>")
-    try:
-        text = _REPR.repr(value)
-    except (ValueError, RecursionError):  # e.g. ints beyond Python's str-conversion limit
-        text = f"<{type(value).__name__}>"
-    if len(text) > MAX_SHOWN:
-        text = text[: MAX_SHOWN - 3] + "..."
-    return _Shown(text)
-
-
-def _error(file: str, key: str, value: Any, rule: str) -> CaseError:
-    """A :class:`CaseError` whose message is one line of reasonable length."""
-    rule = " ".join(part.strip() for part in str(rule).splitlines() if part.strip())
-    if len(rule) > 300:
-        rule = rule[:297] + "..."
-    if not key.isprintable() or len(key) > MAX_SHOWN:  # a key from --set or a study file
-        key = repr(key) if len(key) <= MAX_SHOWN else repr(key[:MAX_SHOWN]) + "..."
-    return CaseError(file, key, _shown(value), rule)
-
-
-def case_error(file: str, key: str, value: Any, rule: str) -> CaseError:
-    """A :class:`CaseError` of one line of reasonable length (a long value is abbreviated).
-
-    For the other file kinds that share the case rules (study files, ``flow study`` options).
-    """
-    return _error(file, key, value, rule)
-
-
 def case_file(path: str | Path) -> Path:
     """The case file of a case directory (or the file itself)."""
     path = Path(path)
@@ -433,10 +148,6 @@ def case_file(path: str | Path) -> Path:
 
 #: Largest case or study file, and largest ``--set`` value (checked before reading).
 MAX_CASE_BYTES = 256 * 1024
-#: Deepest nesting of YAML collections a case may have (a case needs 3: section, key, list).
-MAX_NESTING = 16
-#: Most YAML nodes (collections and scalars, aliases counted once) a case may have.
-MAX_NODES = 10_000
 #: Most characters of a number written in YAML (Python refuses to convert 4300 digits).
 MAX_NUMBER_DIGITS = 1000
 
@@ -566,31 +277,6 @@ class _DuplicateKey(Exception):
         self.key, self.first, self.mark = key, first, mark
 
 
-def _check_structure(document: Any, where: str, key: str = "") -> None:
-    """Refuse self-referencing YAML (``&a [*a]``), deep nesting and huge documents."""
-    seen: set[int] = set()
-    stack: list[tuple[Any, int, tuple[int, ...]]] = [(document, 0, ())]
-    count = 0
-    while stack:
-        node, depth, path = stack.pop()
-        if not isinstance(node, (dict, list)):
-            continue
-        if id(node) in path:
-            raise _error(where, key, ..., "a YAML alias refers to a collection that contains it: "
-                         "a case must be a finite tree of values")
-        if depth >= MAX_NESTING:
-            raise _error(where, key, ..., f"values are nested more than {MAX_NESTING} levels deep")
-        if id(node) in seen:
-            continue
-        seen.add(id(node))
-        items = list(node.keys()) + list(node.values()) if isinstance(node, dict) else node
-        count += len(items)
-        if count > MAX_NODES:
-            raise _error(where, key, ..., f"more than {MAX_NODES} values: not a case file")
-        for item in items:
-            stack.append((item, depth + 1, path + (id(node),)))
-
-
 def _read_text(file: Path, where: str, limit: int, what: str, key: str = "",
                value: Any = ...) -> str:
     """The UTF-8 text of ``file``, refused before it is read when larger than ``limit`` bytes."""
@@ -598,7 +284,7 @@ def _read_text(file: Path, where: str, limit: int, what: str, key: str = "",
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as err:
-        raise _error(where, key, value, f"cannot be read: {err}") from None
+        raise case_error(where, key, value, f"cannot be read: {err}") from None
 
 
 def _read_bytes(file: Path, where: str, limit: int, what: str, key: str = "",
@@ -607,7 +293,7 @@ def _read_bytes(file: Path, where: str, limit: int, what: str, key: str = "",
     try:
         size = file.stat().st_size
         if size > limit:
-            raise _error(where, key, value, f"is {size} bytes: {what} has at most {limit} bytes")
+            raise case_error(where, key, value, f"is {size} bytes: {what} has at most {limit} bytes")
         chunks, total = [], 0
         with file.open("rb") as stream:
             # In chunks: read(limit + 1) would allocate the whole limit at once; a file that
@@ -620,9 +306,9 @@ def _read_bytes(file: Path, where: str, limit: int, what: str, key: str = "",
                 total += len(chunk)
         data = b"".join(chunks)
     except OSError as err:
-        raise _error(where, key, value, f"cannot be read: {err}") from None
+        raise case_error(where, key, value, f"cannot be read: {err}") from None
     if len(data) > limit:
-        raise _error(where, key, value, f"is larger than {limit} bytes: {what} has at most "
+        raise case_error(where, key, value, f"is larger than {limit} bytes: {what} has at most "
                      f"{limit} bytes")
     return data
 
@@ -644,28 +330,28 @@ def parse_yaml(text: str, where: str, key: str = "") -> Any:
     (``yaml.SafeLoader``), duplicate keys are refused.
     """
     if len(text.encode("utf-8", "surrogatepass")) > MAX_CASE_BYTES:
-        raise _error(where, key, ..., f"is larger than {MAX_CASE_BYTES} bytes")
+        raise case_error(where, key, ..., f"is larger than {MAX_CASE_BYTES} bytes")
     try:
         document = yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
     except _Limit as err:
-        raise _error(where, key, ..., err.rule) from None
+        raise case_error(where, key, ..., err.rule) from None
     except _DuplicateKey as dup:
-        raise _error(where, key, ..., f"duplicate key {dup.key!r} at line {dup.mark.line + 1} "
+        raise case_error(where, key, ..., f"duplicate key {dup.key!r} at line {dup.mark.line + 1} "
                      f"(first at line {dup.first.line + 1}): give each key once") from None
     except yaml.MarkedYAMLError as err:
         mark = err.problem_mark
         at = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
-        raise _error(where, key, ..., f"YAML syntax error at {at}{err.problem}") from None
+        raise case_error(where, key, ..., f"YAML syntax error at {at}{err.problem}") from None
     except yaml.YAMLError as err:
-        raise _error(where, key, ..., f"YAML error: {err}") from None
+        raise case_error(where, key, ..., f"YAML error: {err}") from None
     except RecursionError:
-        raise _error(where, key, ..., f"values are nested too deeply (at most {MAX_NESTING} "
+        raise case_error(where, key, ..., f"values are nested too deeply (at most {MAX_NESTING} "
                      "levels)") from None
     except ValueError as err:  # e.g. an integer beyond Python's str-conversion limit
         rule = ("a number has too many digits" if "digits" in str(err)
                 else f"YAML value error: {err}")
-        raise _error(where, key, ..., rule) from None
-    _check_structure(document, where, key)
+        raise case_error(where, key, ..., rule) from None
+    check_structure(document, where, key)
     return document
 
 
@@ -676,10 +362,10 @@ def read_document(file: Path, where: str) -> Any:
     """
     if not file.exists():
         if not file.parent.exists() or file.name != CASE_FILE:
-            raise _error(where, "", ..., "no such case directory or case file")
-        raise _error(where, "", ..., f"file not found: a case directory must hold {CASE_FILE}")
+            raise case_error(where, "", ..., "no such case directory or case file")
+        raise case_error(where, "", ..., f"file not found: a case directory must hold {CASE_FILE}")
     if file.is_dir():
-        raise _error(where, "", ..., f"is a directory without {CASE_FILE}")
+        raise case_error(where, "", ..., f"is a directory without {CASE_FILE}")
     text = _read_text(file, where, MAX_CASE_BYTES, "a case or study file")
     return parse_yaml(text, where)
 
@@ -698,14 +384,14 @@ def parse_override(text: str, where: str = "--set") -> tuple[str, Any]:
     is kept as the text (the key's rule then refuses it).
     """
     if not isinstance(text, str):
-        raise _error(where, "", ..., f"{_shown(text)!r} must be KEY=VALUE text")
+        raise case_error(where, "", ..., f"{shown(text)!r} must be KEY=VALUE text")
     if len(text) > MAX_CASE_BYTES:
-        raise _error(where, "", ..., f"an option of {len(text)} characters: at most "
+        raise case_error(where, "", ..., f"an option of {len(text)} characters: at most "
                      f"{MAX_CASE_BYTES}")
     key, sep, value = text.partition("=")
     key = key.strip()
     if not sep or not key:
-        raise _error(where, "", ..., f"{_shown(text)!r} must be KEY=VALUE, e.g. time.end=0.5")
+        raise case_error(where, "", ..., f"{shown(text)!r} must be KEY=VALUE, e.g. time.end=0.5")
     _check_key(key, where)
     if not value.strip():
         return key, None
@@ -723,7 +409,7 @@ _KEY_RE = re.compile(r"[A-Za-z0-9_]+(?:\.[A-Za-z0-9_]+)*")
 def _check_key(key: str, where: str) -> None:
     """A ``--set`` key is dotted words (letters, digits, ``_``), at most MAX_KEY_PARTS of them."""
     if not _KEY_RE.fullmatch(key) or key.count(".") >= MAX_KEY_PARTS:
-        raise _error(where, "", ..., f"key {_shown(key)!r} must be a dotted case key like "
+        raise case_error(where, "", ..., f"key {shown(key)!r} must be a dotted case key like "
                      f"time.end (words of letters, digits and _; at most {MAX_KEY_PARTS} parts)")
 
 
@@ -735,15 +421,15 @@ def apply_overrides(document: dict, overrides: Sequence[str] | Mapping[str, Any]
     the same structure limits (nesting, number of values) as a case file.
     """
     if len(overrides) > MAX_OVERRIDES:
-        raise _error(where, "", ..., f"{len(overrides)} overrides: at most {MAX_OVERRIDES}")
+        raise case_error(where, "", ..., f"{len(overrides)} overrides: at most {MAX_OVERRIDES}")
     document = copy.deepcopy(document)
     if isinstance(overrides, Mapping):
         items = []
         for key, value in overrides.items():
             if not isinstance(key, str):
-                raise _error(where, "", ..., f"key {_shown(key)!r} must be a dotted case key")
+                raise case_error(where, "", ..., f"key {shown(key)!r} must be a dotted case key")
             _check_key(key, where)
-            _check_structure(value, where, key)
+            check_structure(value, where, key)
             items.append((key, value))
     else:
         items = [parse_override(text, where) for text in overrides]
@@ -755,373 +441,11 @@ def apply_overrides(document: dict, overrides: Sequence[str] | Mapping[str, Any]
             if child is None:
                 child = node[part] = {}
             if not isinstance(child, dict):
-                raise _error(where, ".".join(parts[: depth + 1]), child, "is not a section")
+                raise case_error(where, ".".join(parts[: depth + 1]), child, "is not a section")
             node = child
         node[parts[-1]] = value
-    _check_structure(document, where)
+    check_structure(document, where)
     return document
-
-
-class _Checker:
-    """Checks values against :data:`SCHEMA`, raising CaseError with the file and key path."""
-
-    def __init__(self, where: str, directory: Path) -> None:
-        self.where = where
-        self.directory = directory
-
-    def error(self, key: str, value: Any, rule: str) -> CaseError:
-        return _error(self.where, key, value, rule)
-
-    def unknown(self, key: str, name: str, known: Sequence[str]) -> CaseError:
-        close = difflib.get_close_matches(name, list(known), n=1, cutoff=0.6)
-        hint = f" (did you mean {close[0]!r}?)" if close else f" (known: {', '.join(known)})"
-        path = f"{key}.{name}" if key else name
-        return _error(self.where, "", ..., f"unknown key {path!r}{hint}")
-
-    def number(self, key: str, value: Any, spec: Key) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float, str)):
-            raise self.error(key, value, "must be a number")
-        try:
-            number = float(value)
-        except OverflowError:
-            raise self.error(key, value, "must be a finite number") from None
-        except ValueError:
-            raise self.error(key, value, "must be a number") from None
-        if not math.isfinite(number):
-            raise self.error(key, value, "must be a finite number")
-        self.bounds(key, value, number, spec)
-        return number
-
-    def bounds(self, key: str, value: Any, number: float, spec: Key) -> None:
-        if spec.low is not None:
-            if spec.low_open and not number > spec.low:
-                raise self.error(key, value, f"must be > {spec.low:g}")
-            if not spec.low_open and not number >= spec.low:
-                raise self.error(key, value, f"must be >= {spec.low:g}")
-        if spec.high is not None and not (number < spec.high if spec.high_open
-                                          else number <= spec.high):
-            high = str(spec.high) if isinstance(spec.high, int) else f"{spec.high:g}"
-            raise self.error(key, value, f"must be {'<' if spec.high_open else '<='} {high}")
-
-    def integer(self, key: str, value: Any, spec: Key) -> int:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.error(key, value, "must be an integer")
-        if isinstance(value, float) and not (math.isfinite(value) and value.is_integer()):
-            raise self.error(key, value, "must be an integer")
-        if isinstance(value, float) and abs(value) >= 2**53:
-            raise self.error(key, value, "must be an integer (written without an exponent)")
-        number = int(value)
-        self.bounds(key, value, number, spec)
-        return number
-
-    def expression(self, key: str, value: Any, variables: Sequence[str]):
-        if isinstance(value, bool) or not isinstance(value, (str, int, float)):
-            raise self.error(key, value, f"must be an expression in {', '.join(variables)}")
-        try:
-            return parse_expression(str(value), variables, where=f"{self.where}: {key}")
-        except ExpressionError as err:
-            raise _error(self.where, key, value, _rule_of(err, str(value))) from None
-
-    def check(self, section: str, name: str, value: Any, spec: Key) -> Any:
-        key = f"{section}.{name}" if section else name
-        kind = spec.kind
-        if value is None:
-            return None
-        if kind == "number":
-            return self.number(key, value, spec)
-        if kind == "int":
-            return self.integer(key, value, spec)
-        if kind == "bool":
-            if not isinstance(value, bool):
-                raise self.error(key, value, "must be true or false")
-            return value
-        if kind in ("text", "str"):
-            if not isinstance(value, str):
-                raise self.error(key, value, "must be text")
-            return value
-        if kind == "choice":
-            if not isinstance(value, str) or value not in spec.choices:
-                close = difflib.get_close_matches(str(value), spec.choices, n=1, cutoff=0.6)
-                hint = f" (did you mean {close[0]!r}?)" if close else ""
-                raise self.error(key, value, f"must be one of {', '.join(spec.choices)}{hint}")
-            return value
-        if kind == "expr":
-            self.expression(key, value, spec.variables)
-            return str(value) if not isinstance(value, str) else value
-        if kind == "formula":
-            if isinstance(value, str):
-                self.expression(key, value, spec.variables)
-                return value
-            return self.number(key, value, Key("number", low=0, low_open=True))
-        if kind == "step":
-            if value == "adaptive":
-                return value
-            if isinstance(value, str):
-                try:
-                    float(value)
-                except ValueError:
-                    self.expression(key, value, ("N",))
-                    return value
-            return self.number(key, value, Key("number", low=0, low_open=True))
-        if kind in ("pair", "box"):
-            size = 2 if kind == "pair" else 4
-            if not isinstance(value, (list, tuple)) or len(value) != size:
-                raise self.error(key, value, f"must be a list of {size} numbers")
-            coordinate = Key("number", low=-MAX_COORDINATE, high=MAX_COORDINATE)
-            numbers = [self.number(f"{key}[{i}]", v, coordinate) for i, v in enumerate(value)]
-            if kind == "box" and not (numbers[0] < numbers[1] and numbers[2] < numbers[3]):
-                raise self.error(key, value, "must be [x1min, x1max, x2min, x2max] with min < max")
-            if kind == "box" and min(numbers[1] - numbers[0], numbers[3] - numbers[2]) < MIN_SIZE:
-                raise self.error(key, value, f"must be at least {MIN_SIZE:g} wide and high")
-            return numbers
-        if kind == "path":
-            if not isinstance(value, str) or not value.strip():
-                raise self.error(key, value, "must be a file path")
-            return value
-        if kind == "fields":
-            if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-                raise self.error(key, value, "must be a list of field names")
-            for v in value:
-                if v not in POINT_FIELDS:
-                    close = difflib.get_close_matches(v, POINT_FIELDS, n=1, cutoff=0.6)
-                    hint = f" (did you mean {close[0]!r}?)" if close else ""
-                    raise self.error(key, v, f"must be one of {', '.join(POINT_FIELDS)}{hint}")
-            return list(value)
-        if kind == "ends":
-            if not isinstance(value, dict):
-                raise self.error(key, value, "must be a mapping with the sections start and end")
-            return value
-        raise AssertionError(kind)
-
-
-def _rule_of(err: ExpressionError, text: str) -> str:
-    """The rule part of an ExpressionError message (after ``= 'text': ``)."""
-    message = str(err)
-    marker = f"{text!r}: "
-    return message.split(marker, 1)[1] if marker in message else message
-
-
-def resolve_case(document: Any, where: str, directory: Path) -> dict:
-    """Check ``document`` against :data:`SCHEMA` and fill in every applicable default.
-
-    Raises
-    ------
-    CaseError
-        For the first problem found, with the key path, the value and the rule.
-    """
-    checker = _Checker(where, directory)
-    _check_structure(document, where)
-    if document is None:
-        raise _error(where, "", ..., "the file is empty: it must be a mapping with sections "
-                        + ", ".join(SECTIONS))
-    if not isinstance(document, dict):
-        raise _error(where, "", ..., f"must be a mapping with sections {', '.join(SECTIONS)}, "
-                        f"not {type(document).__name__}")
-    for name in document:
-        if not isinstance(name, str) or (name not in SCHEMA and name not in TOP_LEVEL
-                                         and name != "curves"):
-            raise checker.unknown("", str(name), [*SECTIONS, "curves", *TOP_LEVEL])
-    resolved: dict[str, Any] = {}
-    for name, spec in TOP_LEVEL.items():
-        if document.get(name) is not None:
-            resolved[name] = checker.check("", name, document[name], spec).strip() if isinstance(
-                document[name], str) else checker.check("", name, document[name], spec)
-    if document.get("curves") is not None and document.get("curve") is not None:
-        raise _error(where, "curves", ..., "give curve (one curve) or curves (a list), not both")
-    for section, keys in SCHEMA.items():
-        if section == "curve" and document.get("curves") is not None:
-            resolved["curves"] = _resolve_curves(checker, document["curves"], keys)
-            continue
-        resolved[section] = _resolve_section(checker, section, document.get(section), keys)
-    _check_combinations(resolved, where)
-    return resolved
-
-
-def _resolve_section(checker: _Checker, section: str, given: Any, keys: dict[str, Key]) -> dict:
-    """The keys of one section (``curve``, ``curves[2]``, ...) checked, defaults filled in."""
-    if given is None:
-        given = {}
-    if not isinstance(given, dict):
-        raise checker.error(section, given, "must be a mapping of keys")
-    for name in given:
-        if not isinstance(name, str) or name not in keys:
-            raise checker.unknown(section, str(name), list(keys))
-    values = {}
-    for name, spec in keys.items():
-        checked = checker.check(section, name, given.get(name, None), spec)
-        values[name] = checked if checked is not None else copy.deepcopy(spec.default)
-
-    def failing(name: str) -> str | None:
-        """The selector in the chain of ``name``'s ``applies`` that rules it out, or None."""
-        spec = keys[name]
-        if spec.applies is None:
-            return None
-        selector, options = spec.applies
-        if values[selector] not in options:
-            return name
-        return failing(selector)
-
-    out = {}
-    for name, spec in keys.items():
-        fails = failing(name)
-        if fails is not None:
-            if given.get(name) is not None:
-                selector, options = keys[fails].applies
-                shown = ", ".join(o if isinstance(o, str) else _yaml_word(o) for o in options)
-                raise checker.error(f"{section}.{name}", given[name],
-                                    f"does not apply to {section}.{selector} = "
-                                    f"{_yaml_word(values[selector])} (applies to: {shown})")
-            continue
-        if spec.kind == "ends":
-            given_ends = values[name] or {}
-            for side in given_ends:
-                if side not in ("start", "end"):
-                    raise checker.unknown(f"{section}.{name}", str(side), ["start", "end"])
-            values[name] = {side: _resolve_section(checker, f"{section}.{name}.{side}",
-                                                   given_ends.get(side), ENDS)
-                            for side in ("start", "end")}
-        out[name] = values[name]
-    return out
-
-
-def _yaml_word(value: Any) -> str:
-    """A value as YAML writes it: ``false`` for False, ``'line'`` for a string."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    return repr(value) if isinstance(value, str) else str(value)
-
-
-def _resolve_curves(checker: _Checker, given: Any, keys: dict[str, Key]) -> list[dict]:
-    """The ``curves`` list: one ``curve`` section per curve."""
-    if not isinstance(given, list) or not given:
-        raise checker.error("curves", given, "must be a non-empty list of curve sections")
-    if len(given) > MAX_CURVES:
-        raise checker.error("curves", ..., f"lists {len(given)} curves: at most {MAX_CURVES}")
-    return [_resolve_section(checker, f"curves[{i}]", item, keys) for i, item in enumerate(given)]
-
-
-def curve_sections(resolved: dict) -> list[tuple[str, dict]]:
-    """``(key, section)`` of every curve of a resolved case: ``curve`` or ``curves[i]``."""
-    if "curves" in resolved:
-        return [(f"curves[{i}]", c) for i, c in enumerate(resolved["curves"])]
-    return [("curve", resolved["curve"])]
-
-
-def _check_combinations(resolved: dict, where: str) -> None:
-    """Rules that involve several keys."""
-    velocity, tangential, time = (resolved[s] for s in ("velocity", "tangential", "time"))
-    for name, curve in curve_sections(resolved):
-        _check_curve(curve, name, where)
-    law = velocity["law"]
-    if law in ("anisotropic", "forced"):
-        if velocity.get("w") is None:
-            raise _error(where, "velocity.w", ..., f"is required for velocity.law: {law}")
-    if law == "forced" and velocity.get("F") is None:
-        raise _error(where, "velocity.F", ..., "is required for velocity.law: forced")
-    if law == "position":
-        if (velocity.get("F") is None) == (velocity.get("force") is None):
-            raise _error(where, "velocity.F", velocity.get("F", ...),
-                            "give exactly one of velocity.F and velocity.force for the position law")
-        if velocity.get("force") is None:
-            for key in ("p", "q"):
-                if velocity.get(key) is not None:
-                    raise _error(where, f"velocity.{key}", velocity[key],
-                                    "only applies with velocity.force")
-    if law == "surface" and velocity.get("z") is None:
-        raise _error(where, "velocity.z", ..., "is required for velocity.law: surface")
-    if time.get("tolerance") is not None and law in ("area-preserving", "length-preserving"):
-        raise _error(where, "time.tolerance", time["tolerance"], f"does not apply to the "
-                     f"nonlocal law {law!r} (its constraint is kept step by step, which the "
-                     "extrapolation of two step sizes would break): use time.step")
-    if law in ("geodesic", "sharp-image") and velocity.get("image") is None:
-        raise _error(where, "velocity.image", ..., f"is required for velocity.law: {law}")
-    if law == "sharp-image" and not velocity["F_min"] < velocity["F_max"]:
-        raise _error(where, "velocity.F_min", velocity["F_min"], "must be < velocity.F_max")
-    if tangential["kind"] == "curvature-adjusted":
-        shape = tangential["shape"]
-        eps = tangential["epsilon"]
-        if shape == "smoothed" and not 0.0 <= eps <= 1.0:
-            raise _error(where, "tangential.epsilon", eps, "must be in [0, 1] for shape smoothed")
-        if shape == "sqrt" and not eps > 0.0:
-            raise _error(where, "tangential.epsilon", eps, "must be > 0 for shape sqrt")
-        if shape == "expression" and tangential.get("phi") is None:
-            raise _error(where, "tangential.phi", ..., "is required for shape: expression")
-    if any(not curve["closed"] for _, curve in curve_sections(resolved)):
-        if law in ("area-preserving", "length-preserving"):
-            raise _error(where, "velocity.law", law, "applies to closed curves only (the case "
-                         "has an open curve)")
-        if tangential["kind"] == "crystalline":
-            raise _error(where, "tangential.kind", "crystalline", "applies to closed curves "
-                         "only (the case has an open curve): use curvature-adjusted")
-    if time["end"] is None and time["stop_area_ratio"] is None and time["stop_stationary"] is None:
-        raise _error(where, "time.end", ..., "is required (or a stopping rule: "
-                        "time.stop_area_ratio or time.stop_stationary)")
-    output = resolved["output"]
-    if output["every"] is not None and output["every_steps"] is not None:
-        raise _error(where, "output.every_steps", output["every_steps"],
-                        "give output.every or output.every_steps, not both")
-
-
-def _check_curve(curve: dict, name: str, where: str) -> None:
-    """Rules that involve several keys of one curve section (``name`` is its key path)."""
-    kind = curve["type"]
-    if kind in CLOSED_TYPES and not curve["closed"]:
-        kinds = ", ".join(t for t in CURVE_TYPES if t not in CLOSED_TYPES)
-        raise _error(where, f"{name}.closed", False, f"{name}.type {kind} is a closed curve; an "
-                     f"open curve is of type {kinds}")
-    if kind in OPEN_TYPES and curve["closed"]:
-        raise _error(where, f"{name}.closed", True, f"must be false for {name}.type: {kind} "
-                     "(an open curve)")
-    if not curve["closed"]:
-        _check_open_curve(curve, name, where)
-    if curve["type"] == "parametric":
-        for key in ("x1", "x2"):
-            if curve.get(key) is None:
-                raise _error(where, f"{name}.{key}", ..., "is required for curve.type: parametric")
-    if curve["type"] == "file" and curve.get("file") is None:
-        raise _error(where, f"{name}.file", ..., "is required for curve.type: file")
-    if curve["type"] == "exact":
-        t_max = exact_solution_of({"curve": curve}, where).t_max
-        if not curve["t0"] < t_max:
-            raise _error(where, f"{name}.t0", curve["t0"], f"must be < {t_max:g} for "
-                         f"curve.exact: {curve['exact']} (the curve vanishes at t = {t_max:g})")
-    if curve.get("placement") == "shape-function":
-        if curve.get("placement_shape") == "expression" and curve.get("placement_phi") is None:
-            raise _error(where, f"{name}.placement_phi", ...,
-                         "is required for placement_shape: expression")
-        if curve["placement_shape"] == "smoothed" and not curve["placement_epsilon"] <= 1.0:
-            raise _error(where, f"{name}.placement_epsilon", curve["placement_epsilon"],
-                         "must be in [0, 1] for placement_shape smoothed")
-
-
-def _check_open_curve(curve: dict, name: str, where: str) -> None:
-    """Rules of an open curve section: its type's keys and its end conditions."""
-    if curve["placement"] != "uniform":
-        raise _error(where, f"{name}.placement", curve["placement"], "an open curve is placed "
-                     "uniformly in its parameter: use placement: uniform")
-    if curve["type"] == "segment":
-        for key in ("from", "to"):
-            if curve.get(key) is None:
-                raise _error(where, f"{name}.{key}", ..., "is required for curve.type: segment")
-        if curve["from"] == curve["to"]:
-            raise _error(where, f"{name}.to", curve["to"], f"must differ from {name}.from")
-    if curve["type"] == "arc" and curve["angles"][0] == curve["angles"][1]:
-        raise _error(where, f"{name}.angles", curve["angles"], "the first and last angle must "
-                     "differ")
-    for side, end in curve["ends"].items():
-        key = f"{name}.ends.{side}"
-        if end["condition"] == "moving":
-            for part in ("x1", "x2"):
-                if end.get(part) is None:
-                    raise _error(where, f"{key}.{part}", ..., "is required for a moving end")
-        if end["condition"] == "slide":
-            required = ("point", "direction") if end["wall"] == "line" else ("center", "radius")
-            for part in required:
-                if end.get(part) is None:
-                    raise _error(where, f"{key}.{part}", ..., f"is required for a slide end on "
-                                 f"a {end['wall']}")
-            if end["wall"] == "line" and end["direction"] == [0.0, 0.0]:
-                raise _error(where, f"{key}.direction", end["direction"], "must not be zero")
 
 
 def _inside(directory: Path, relative: str, where: str, key: str) -> Path:
@@ -1131,7 +455,7 @@ def _inside(directory: Path, relative: str, where: str, key: str) -> Path:
         rule = ("must be a subdirectory of the case directory, not the case directory itself"
                 if path == base else "must stay inside the case directory (a relative path "
                 "such as 'output'); use --output DIR to write elsewhere")
-        raise _error(where, key, relative, rule)
+        raise case_error(where, key, relative, rule)
     return path
 
 
@@ -1149,12 +473,12 @@ def _parametric(x1: str, x2: str, where: str) -> Callable[[np.ndarray], np.ndarr
 
 def _check_input_file(path: Path, given: str, where: str, key: str) -> None:
     if not path.exists():
-        raise _error(where, key, given, "file not found (paths are relative to the case "
+        raise case_error(where, key, given, "file not found (paths are relative to the case "
                      "directory)")
     if not path.is_file():
-        raise _error(where, key, given, "is not a file")
+        raise case_error(where, key, given, "is not a file")
     if path.stat().st_size == 0:
-        raise _error(where, key, given, "is an empty file")
+        raise case_error(where, key, given, "is an empty file")
 
 
 @contextlib.contextmanager
@@ -1174,8 +498,6 @@ def _quiet_vtk():
 
 #: Largest curve file or image file (checked before it is read).
 MAX_INPUT_BYTES = 64 * 1024 * 1024
-#: Most curves (``curve`` values or line cells) one curve file may hold.
-MAX_CURVES = 10_000
 #: The header names of the coordinate columns of a CSV/TXT curve file, and of its curve column.
 COORDINATE_COLUMNS = (("x1", "x2"), ("x", "y"))
 CURVE_COLUMN = "curve"
@@ -1200,12 +522,12 @@ def _table_columns(header: str, number: int, given: str,
     names = [name.strip("\"'").strip().lower() for name in _fields(header)]
     repeated = sorted({n for n in names if names.count(n) > 1})
     if repeated:
-        raise _error(where, "curve.file", given, f"line {number}: the header {header[:60]!r} "
+        raise case_error(where, "curve.file", given, f"line {number}: the header {header[:60]!r} "
                      f"names the column {repeated[0]!r} twice")
     found = [pair for pair in COORDINATE_COLUMNS if all(n in names for n in pair)]
     if len(found) != 1:
         rule = "names both x1, x2 and x, y" if found else "does not name the coordinate columns"
-        raise _error(where, "curve.file", given, f"line {number}: the header {header[:60]!r} "
+        raise case_error(where, "curve.file", given, f"line {number}: the header {header[:60]!r} "
                      f"{rule}: it must name x1, x2 (or x, y), and curve for several curves")
     first, second = found[0]
     curve = names.index(CURVE_COLUMN) if CURVE_COLUMN in names else None
@@ -1243,29 +565,29 @@ def _read_table(path: Path, given: str, where: str) -> list[np.ndarray]:
             rule = (f"has {len(parts)} fields, the header names {width}" if header else
                     "must hold two numbers x1, x2 (a file with other columns needs a header "
                     "line naming x1, x2 or x, y)")
-            raise _error(where, "curve.file", given, f"line {number} ({line[:40]!r}) {rule}")
+            raise case_error(where, "curve.file", given, f"line {number} ({line[:40]!r}) {rule}")
         try:
             x1, x2 = float(parts[i1]), float(parts[i2])
         except ValueError:
-            raise _error(where, "curve.file", given, f"line {number} ({line[:40]!r}) must hold "
+            raise case_error(where, "curve.file", given, f"line {number} ({line[:40]!r}) must hold "
                          "two numbers x1, x2") from None
         if not (math.isfinite(x1) and math.isfinite(x2)):
-            raise _error(where, "curve.file", given, f"line {number} ({line[:40]!r}): the "
+            raise case_error(where, "curve.file", given, f"line {number} ({line[:40]!r}): the "
                          "coordinates must be finite numbers")
         name = parts[ic] if ic is not None else ""
         if not curves or curves[-1][0] != name:
             if name in seen:
-                raise _error(where, "curve.file", given, f"line {number}: curve {name!r} "
+                raise case_error(where, "curve.file", given, f"line {number}: curve {name!r} "
                              "appears again after other curves: the rows of a curve must be "
                              "contiguous")
             if len(curves) >= MAX_CURVES:
-                raise _error(where, "curve.file", given, f"holds more than {MAX_CURVES} curves")
+                raise case_error(where, "curve.file", given, f"holds more than {MAX_CURVES} curves")
             seen.add(name)
             curves.append((name, []))
         curves[-1][1].append([x1, x2])
         rows += 1
         if rows > MAX_POINTS + MAX_CURVES:  # each curve may repeat its first point
-            raise _error(where, "curve.file", given, f"holds more than {MAX_POINTS} points")
+            raise case_error(where, "curve.file", given, f"holds more than {MAX_POINTS} points")
     return [np.array(points, dtype=float).reshape(-1, 2) for _, points in curves]
 
 
@@ -1277,12 +599,12 @@ def _line_cells(lines: np.ndarray, count: int, given: str, where: str) -> list[n
         n = int(lines[i])
         ids = lines[i + 1:i + 1 + n]
         if n < 1 or ids.size != n:
-            raise _error(where, "curve.file", given, f"line cell {len(cells)} is malformed")
+            raise case_error(where, "curve.file", given, f"line cell {len(cells)} is malformed")
         if ids.min() < 0 or ids.max() >= count:
-            raise _error(where, "curve.file", given, f"line cell {len(cells)} refers to point "
+            raise case_error(where, "curve.file", given, f"line cell {len(cells)} refers to point "
                          f"{int(ids.max())}, but the mesh has {count} points")
         if len(cells) >= MAX_CURVES:
-            raise _error(where, "curve.file", given, f"holds more than {MAX_CURVES} line cells")
+            raise case_error(where, "curve.file", given, f"holds more than {MAX_CURVES} line cells")
         cells.append(ids)
         i += 1 + n
     return cells
@@ -1294,21 +616,21 @@ def _read_mesh(path: Path, given: str, where: str) -> list[np.ndarray]:
 
     size = path.stat().st_size
     if size > MAX_INPUT_BYTES:
-        raise _error(where, "curve.file", given, f"is {size} bytes: a curve file has at most "
+        raise case_error(where, "curve.file", given, f"is {size} bytes: a curve file has at most "
                      f"{MAX_INPUT_BYTES} bytes")
     try:
         with _quiet_vtk():
             mesh = pv.read(path)
     except Exception as err:  # noqa: BLE001 - readers raise many types
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise _error(where, "curve.file", given, f"cannot be read as a mesh: {first}") from None
+        raise case_error(where, "curve.file", given, f"cannot be read as a mesh: {first}") from None
     if isinstance(mesh, pv.MultiBlock) or not hasattr(mesh, "points"):
-        raise _error(where, "curve.file", given, "must hold polylines, not a multi-block set")
+        raise case_error(where, "curve.file", given, "must hold polylines, not a multi-block set")
     points = np.asarray(mesh.points, dtype=float)
     if points.shape[0] == 0:
-        raise _error(where, "curve.file", given, "cannot be read as a mesh or holds no points")
+        raise case_error(where, "curve.file", given, "cannot be read as a mesh or holds no points")
     if not np.all(np.isfinite(points)):
-        raise _error(where, "curve.file", given, "has points that are not finite numbers")
+        raise case_error(where, "curve.file", given, "has points that are not finite numbers")
     lines = getattr(mesh, "lines", None)
     if lines is not None and len(lines) > 0:
         cells = _line_cells(np.asarray(lines, dtype=np.int64), points.shape[0], given, where)
@@ -1353,13 +675,13 @@ def read_curves(path: Path, given: str, where: str, closed: bool = True) -> list
     else:
         curves = _read_mesh(path, given, where)
     if not curves:
-        raise _error(where, "curve.file", given, "holds no points")
+        raise case_error(where, "curve.file", given, "holds no points")
     out = []
     for i, points in enumerate(curves):
         which = "" if len(curves) == 1 else f"its {_ordinal(i + 1)} curve "
         if not closed:  # an open curve runs from its first point to its last, as given
             if points.shape[0] < 3:
-                raise _error(where, "curve.file", given, f"{which}holds {points.shape[0]} "
+                raise case_error(where, "curve.file", given, f"{which}holds {points.shape[0]} "
                              "point(s): an open curve needs at least 3 (2 edges)")
             out.append(np.ascontiguousarray(points, dtype=float))
             continue
@@ -1367,12 +689,12 @@ def read_curves(path: Path, given: str, where: str, closed: bool = True) -> list
             points = points[:-1]  # a closed polyline may repeat its first point
         distinct = np.unique(points, axis=0).shape[0] if points.size else 0
         if distinct < 3:
-            raise _error(where, "curve.file", given, f"{which}holds {distinct} distinct "
+            raise case_error(where, "curve.file", given, f"{which}holds {distinct} distinct "
                          "points: a closed curve needs at least 3")
         out.append(np.ascontiguousarray(points, dtype=float))
     total = sum(c.shape[0] for c in out)
     if total > MAX_POINTS:
-        raise _error(where, "curve.file", given, f"holds {total} points: at most {MAX_POINTS}")
+        raise case_error(where, "curve.file", given, f"holds {total} points: at most {MAX_POINTS}")
     return out
 
 
@@ -1380,7 +702,7 @@ def _read_points(directory: Path, given: str, where: str, closed: bool = True) -
     """The one curve of a curve file (see :func:`read_curves`)."""
     curves = _read_curves(directory, given, where, closed)
     if len(curves) > 1:
-        raise _error(where, "curve.file", given, f"holds {len(curves)} curves: a case runs "
+        raise case_error(where, "curve.file", given, f"holds {len(curves)} curves: a case runs "
                      "one curve")
     return curves[0]
 
@@ -1454,42 +776,6 @@ def build_curve(curve: dict, where: str, directory: Path) -> np.ndarray:
     return placement.place_by_shape(z, n, shape)
 
 
-def exact_solution_of(resolved: dict, where: str = "case") -> exact.ExactSolution | None:
-    """The exact solution a resolved case starts from, or None.
-
-    ``curve.type: exact`` names it (``angenent-oval``: :func:`flow.exact.angenent_oval_solution`;
-    ``wulff``: :func:`flow.exact.wulff_shape` of ``curve.sigma``); a ``circle`` under
-    ``velocity.law`` ``curvature`` or ``power`` is :func:`flow.exact.circle_power`. The solution's
-    time at the start of the run is ``curve.t0`` (0 for a circle).
-
-    Raises
-    ------
-    CaseError
-        ``curve.sigma`` that gives no smooth convex Wulff shape.
-    """
-    curve = resolved.get("curve")
-    if curve is None:  # several curves (curves: [...]): no exact solution of the whole
-        return None
-    if curve["type"] == "exact":
-        if curve["exact"] == "angenent-oval":
-            return exact.angenent_oval_solution()
-        if curve["exact"] == "abresch-langer":
-            try:
-                return exact.abresch_langer_solution(curve["m"], curve["n"])
-            except ValueError as err:
-                raise _error(where, "curve.n", curve["n"], str(err)) from None
-        try:
-            return exact.wulff_shape(curve["sigma"])
-        except ValueError as err:
-            raise _error(where, "curve.sigma", curve["sigma"],
-                         "must" + str(err).rsplit(": must", 1)[-1]) from None
-    velocity = resolved.get("velocity", {})
-    if curve["type"] == "circle" and velocity.get("law") in ("curvature", "power"):
-        gamma = velocity.get("gamma", 1.0) if velocity["law"] == "power" else 1.0
-        return exact.circle_power(curve["radius"], gamma, curve["center"])
-    return None
-
-
 #: Most pixels of an image (width x height, read from its header before it is decoded).
 MAX_IMAGE_PIXELS = 2048 * 2048
 #: Largest Gaussian smoothing of an image, in pixels (see :data:`flow.laws.MAX_SMOOTHING_PIXELS`).
@@ -1506,12 +792,12 @@ def _image_size(data: bytes, given: str, where: str) -> tuple[int, int]:
             with Image.open(io.BytesIO(data)) as image:
                 width, height = image.size
     except Image.DecompressionBombError:  # Pillow's own bound, far above ours
-        raise _error(where, "velocity.image", given, f"is more than "
+        raise case_error(where, "velocity.image", given, f"is more than "
                      f"{2 * (Image.MAX_IMAGE_PIXELS or 0)} pixels: at most {MAX_IMAGE_PIXELS} "
                      f"pixels ({math.isqrt(MAX_IMAGE_PIXELS)}x{math.isqrt(MAX_IMAGE_PIXELS)}); "
                      "downsample it") from None
     except (UnidentifiedImageError, OSError, ValueError, SyntaxError):
-        raise _error(where, "velocity.image", given, "is not a readable image (PNG, JPEG, "
+        raise case_error(where, "velocity.image", given, "is not a readable image (PNG, JPEG, "
                      "TIFF, BMP, ...)") from None
     return int(width), int(height)
 
@@ -1528,7 +814,7 @@ def load_image(path: Path, where: str, invert: bool, given: str | None = None) -
     data = _read_bytes(path, where, MAX_INPUT_BYTES, "an image file", "velocity.image", given)
     width, height = _image_size(data, given, where)
     if width * height > MAX_IMAGE_PIXELS:
-        raise _error(where, "velocity.image", given, f"is {width}x{height} pixels: at most "
+        raise case_error(where, "velocity.image", given, f"is {width}x{height} pixels: at most "
                      f"{MAX_IMAGE_PIXELS} pixels ({math.isqrt(MAX_IMAGE_PIXELS)}x"
                      f"{math.isqrt(MAX_IMAGE_PIXELS)}); downsample it")
     import imageio.v3 as iio
@@ -1540,15 +826,15 @@ def load_image(path: Path, where: str, invert: bool, given: str | None = None) -
             # The pillow plugin: the decoder whose header was just checked.
             data = np.asarray(iio.imread(data, plugin="pillow", index=0), dtype=float)
     except Exception:  # noqa: BLE001 - image plugins raise many types
-        raise _error(where, "velocity.image", given, "is not a readable image (PNG, JPEG, "
+        raise case_error(where, "velocity.image", given, "is not a readable image (PNG, JPEG, "
                      "TIFF, BMP, ...)") from None
     if data.ndim == 3:
         data = data[..., :3].mean(axis=2) if data.shape[2] >= 3 else data[..., 0]
     if data.ndim != 2 or min(data.shape) < 2:
-        raise _error(where, "velocity.image", given,
+        raise case_error(where, "velocity.image", given,
                      f"must be a 2D image of at least 2x2 pixels, got shape {data.shape}")
     if not np.all(np.isfinite(data)):
-        raise _error(where, "velocity.image", given, "has pixels that are not finite numbers")
+        raise case_error(where, "velocity.image", given, "has pixels that are not finite numbers")
     top = float(data.max())
     if top > 1.0:
         data = data / (65535.0 if top > 255.0 else 255.0)
@@ -1561,7 +847,7 @@ def _check_smoothing(velocity: dict, shape: tuple[int, int], where: str) -> None
     ny, nx = shape
     sigma = velocity["smoothing"] / min((x1max - x1min) / nx, (x2max - x2min) / ny)
     if sigma > MAX_SMOOTHING_PIXELS:
-        raise _error(where, "velocity.smoothing", velocity["smoothing"],
+        raise case_error(where, "velocity.smoothing", velocity["smoothing"],
                      f"is {sigma:.3g} pixels of the {nx}x{ny} image on its domain: at most "
                      f"{MAX_SMOOTHING_PIXELS:g} pixels (a Gaussian kernel of "
                      f"{2 * int(4 * MAX_SMOOTHING_PIXELS + 0.5) + 1} pixels)")
@@ -1598,7 +884,7 @@ def build_law(velocity: dict, where: str, directory: Path) -> NormalVelocity:
                                  velocity["smoothing"], velocity["edge_scale"])
         return laws.sharp_image(image, velocity["domain"], velocity["F_max"], velocity["F_min"])
     except ExpressionError as err:
-        raise _error(where, "velocity", ..., str(err)) from None
+        raise case_error(where, "velocity", ..., str(err)) from None
 
 
 def _check_surface(law: NormalVelocity, velocity: dict, x0: np.ndarray, where: str) -> None:
@@ -1610,7 +896,7 @@ def _check_surface(law: NormalVelocity, velocity: dict, x0: np.ndarray, where: s
     what, x1, x2, value = bad
     key = "velocity.F" if what == "F" else "velocity.z"
     quantity = "F" if what == "F" else ("z" if what == "z" else f"its derivative {what}")
-    raise _error(where, key, velocity["F" if what == "F" else "z"],
+    raise case_error(where, key, velocity["F" if what == "F" else "z"],
                  f"is not defined on the initial curve: {quantity} = {value!r} at (x1, x2) = "
                  f"({x1:.6g}, {x2:.6g}); the surface must be defined, with finite first and "
                  f"second derivatives, along the whole curve")
@@ -1631,7 +917,7 @@ def build_tangential(tangential: dict, where: str) -> Tangential:
             values = np.broadcast_to(np.asarray(shape.phi.evaluate(k=k), dtype=float), k.shape)
         bad = ~(np.isfinite(values) & (values > 0))
         if bad.any():
-            raise _error(where, "tangential.phi", tangential["phi"],
+            raise case_error(where, "tangential.phi", tangential["phi"],
                          f"must be a finite positive shape function of k (Definition 1), but "
                          f"phi({k[bad][0]:.3g}) = {values[bad][0]:.3g}")
     return Tangential(kind, shape, tangential["kappa1"], tangential["kappa2"])
@@ -1646,7 +932,7 @@ def _formula(value, variables: dict, where: str, key: str) -> float:
     else:
         result = float(value)
     if not (result > 0 and math.isfinite(result)):
-        raise _error(where, key, value, f"gives {result!r}: must be > 0")
+        raise case_error(where, key, value, f"gives {result!r}: must be > 0")
     return result
 
 
@@ -1670,10 +956,10 @@ def _check_steps(step: Any, tau: float, end: float, n: int, min_step: float, whe
     """A fixed step is at least ``time.min_step`` and the run needs at most :data:`MAX_STEPS`."""
     gives = "" if not isinstance(step, str) else f"gives {tau:g} for N = {n}: "
     if tau < min_step:
-        raise _error(where, "time.step", step, f"{gives}below time.min_step = {min_step:g} "
+        raise case_error(where, "time.step", step, f"{gives}below time.min_step = {min_step:g} "
                      "(a step below it is a breakdown): raise time.step")
     if math.isfinite(end) and end / tau > MAX_STEPS:
-        raise _error(where, "time.step", step, f"{gives}the run needs time.end / time.step = "
+        raise case_error(where, "time.step", step, f"{gives}the run needs time.end / time.step = "
                      f"{end:g} / {tau:g} = {end / tau:.3g} steps: at most {MAX_STEPS:.0e} "
                      "(raise time.step or lower time.end)")
 
@@ -1689,13 +975,13 @@ def check_snapshots(time: TimeControl, cadence: Cadence, where: str) -> None:
     if not math.isfinite(end):
         return
     if cadence.every is not None and end / cadence.every > MAX_SNAPSHOTS:
-        raise _error(where, "output.every", cadence.every, f"the run writes time.end / "
+        raise case_error(where, "output.every", cadence.every, f"the run writes time.end / "
                      f"output.every = {end:g} / {cadence.every:g} = {end / cadence.every:.3g} "
                      f"snapshots: at most {MAX_SNAPSHOTS} (raise output.every)")
     if cadence.every_steps is not None and time.step is not None:
         count = end / time.step / cadence.every_steps
         if count > MAX_SNAPSHOTS:
-            raise _error(where, "output.every_steps", cadence.every_steps,
+            raise case_error(where, "output.every_steps", cadence.every_steps,
                          f"the run writes time.end / time.step / output.every_steps = "
                          f"{count:.3g} snapshots: at most {MAX_SNAPSHOTS} (raise "
                          "output.every_steps)")
@@ -1707,11 +993,11 @@ def _check_extent(x: np.ndarray, where: str, key: str, value: Any) -> None:
         return  # reported with the vertex by _usable_polygon
     largest = float(np.abs(x).max())
     if largest > MAX_COORDINATE:
-        raise _error(where, key, value, f"the initial curve reaches |x| = {largest:.3g}: "
+        raise case_error(where, key, value, f"the initial curve reaches |x| = {largest:.3g}: "
                      f"coordinates must be within {MAX_COORDINATE:g} (rescale the curve)")
     extent = float(np.ptp(x, axis=0).max())
     if 0 < extent < MIN_SIZE:  # 0: fewer than 3 distinct points, said by _usable_polygon
-        raise _error(where, key, value, f"the initial curve spans {extent:.3g}: it must span "
+        raise case_error(where, key, value, f"the initial curve spans {extent:.3g}: it must span "
                      f"at least {MIN_SIZE:g} (rescale the curve)")
 
 
@@ -1753,7 +1039,7 @@ def load_case(path: str | Path, overrides: Sequence[str] | Mapping[str, Any] = (
         The file, the key path, the value and the rule of the first problem found.
     """
     file = case_file(path)
-    where = _display(file)
+    where = display_path(file)
     document = read_document(file, where)
     if not (isinstance(document, dict) and overrides):
         return build_case(document, file, where, output=output)
@@ -1794,7 +1080,7 @@ def _usable_polygon(x: np.ndarray, where: str, key: str, value: Any,
                 if i >= 0:
                     rule = (f"it self-intersects: edges {i} and {j} cross (edge i joins "
                             f"vertices i-1 and i); the initial curve must be simple")
-        raise _error(where, key, value, f"the initial curve is not usable: {rule}") from None
+        raise case_error(where, key, value, f"the initial curve is not usable: {rule}") from None
 
 
 def _read_curves(directory: Path, given: str, where: str,
@@ -1826,7 +1112,7 @@ def _usable_open(x: np.ndarray, where: str, key: str, value: Any) -> np.ndarray:
                 rule = (f"it self-intersects: edges {i} and {j} cross (edge i joins points i-1 "
                         "and i); the initial curve must be simple")
     if rule is not None:
-        raise _error(where, key, value, f"the initial curve is not usable: {rule}")
+        raise case_error(where, key, value, f"the initial curve is not usable: {rule}")
     return x
 
 
@@ -1867,10 +1153,10 @@ def build_ends(resolved: dict, initial: InitialCurves, where: str) -> dict[int, 
                     end = end_conditions.slide_circle(spec["center"], spec["radius"],
                                                       spec["angle"])
             except FlowError as err:
-                raise _error(where, key, ..., str(err)) from None
+                raise case_error(where, key, ..., str(err)) from None
             problem = end_conditions.violation(end, state.curve(c), side == "end", 0.0)
             if problem is not None:
-                raise _error(where, key, ..., f"violates its {condition} condition at t = 0: "
+                raise case_error(where, key, ..., f"violates its {condition} condition at t = 0: "
                              f"{problem}")
             pair.append(end)
         out[int(state.ids[c])] = tuple(pair)
@@ -1982,11 +1268,11 @@ def build_curves(document: Any, resolved: dict, where: str, directory: Path) -> 
                 closed.append(is_closed)
                 owner.append(number)
         except ExpressionError as err:
-            raise _error(where, name, ..., str(err)) from None
+            raise case_error(where, name, ..., str(err)) from None
         except FlowError as err:
             if isinstance(err, CaseError):
                 raise
-            raise _error(where, name, ..., str(err)) from None
+            raise case_error(where, name, ..., str(err)) from None
     state = State.from_curves(polygons, closed=closed)
     if state.curves > 1 and all(embedded):
         i, j = find_intersection_of(state.x, state.offsets, state.closed)
@@ -1996,7 +1282,7 @@ def build_curves(document: Any, resolved: dict, where: str, directory: Path) -> 
             p1, p2 = _crossing_point(state.x, state.offsets, i, j)
             rule = (f"crosses {names[cj]} at ({p1:.6g}, {p2:.6g}): initial curves must be "
                     "disjoint" if ci != cj else f"self-intersects at ({p1:.6g}, {p2:.6g})")
-            raise _error(where, names[ci], ..., rule)
+            raise case_error(where, names[ci], ..., rule)
     # Closed curves are oriented by their nesting among the closed ones; an open curve runs
     # as given, from its first point to its last.
     loops = [c for c in range(state.curves) if state.closed[c]]
@@ -2014,7 +1300,7 @@ def build_curves(document: Any, resolved: dict, where: str, directory: Path) -> 
         total = compute_tangent_angles(x)[1]
         m = round(abs(total) / (2.0 * np.pi))
         if given is not None and given != m:
-            raise _error(where, f"{name}.turning_number", given, f"the initial curve's tangent "
+            raise case_error(where, f"{name}.turning_number", given, f"the initial curve's tangent "
                          f"turns {total / (2 * np.pi):.4g} times, not {given}")
         turning.append(float(np.copysign(2.0 * np.pi * m, total)))
     spacing = [_formula(value, {"L": _polyline_length(x, closed[c])}, where, key)

@@ -99,15 +99,8 @@ from typing import Any
 import numpy as np
 
 from flow import exact, measures
-from flow.case import (
-    SCHEMA,
-    apply_overrides,
-    build_case,
-    case_error,
-    case_file,
-    exact_solution_of,
-    read_document,
-)
+from flow.case import apply_overrides, build_case, case_file, read_document
+from flow.schema import Checker, case_error, display_path, exact_solution_of
 from flow.errors import CaseError, FlowError
 from flow.expr import parse_expression
 from flow.io.atomic import atomic_write_text
@@ -263,72 +256,6 @@ def format_cell(value: Any) -> str:
     return str(value)
 
 
-class _Checker:
-    """Raises CaseError naming the study file and the key path."""
-
-    def __init__(self, where: str) -> None:
-        self.where = where
-
-    def error(self, key: str, value: Any, rule: str) -> CaseError:
-        return case_error(self.where, key, value, rule)
-
-    def unknown(self, prefix: str, name: Any, known: Sequence[str]) -> CaseError:
-        close = difflib.get_close_matches(str(name), list(known), n=1, cutoff=0.6)
-        hint = f" (did you mean {close[0]!r}?)" if close else f" (known: {', '.join(known)})"
-        path = f"{prefix}.{name}" if prefix else str(name)
-        return case_error(self.where, "", ..., f"unknown key {path!r}{hint}")
-
-    def mapping(self, key: str, value: Any, known: Sequence[str] | None = None) -> dict:
-        if value is None:
-            value = {}
-        if not isinstance(value, dict):
-            raise self.error(key, value, "must be a mapping")
-        if known is not None:
-            for name in value:
-                if name not in known:
-                    raise self.unknown(key, name, known)
-        return value
-
-    def case_key(self, key: str, name: Any) -> str:
-        """A dotted case key (``section.key``) known to the case schema."""
-        if not isinstance(name, str) or "." not in name:
-            known = [f"{s}.{k}" for s in SCHEMA for k in SCHEMA[s]]
-            close = difflib.get_close_matches(str(name), known, n=1, cutoff=0.6)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise self.error(key, name, f"must be a dotted case key like curve.points{hint}")
-        section, _, rest = name.partition(".")
-        if section not in SCHEMA:
-            raise self.unknown(key, section, list(SCHEMA))
-        if rest not in SCHEMA[section]:
-            raise self.unknown(f"{key}.{section}", rest, list(SCHEMA[section]))
-        return name
-
-    def scalar(self, key: str, value: Any) -> Any:
-        if isinstance(value, (dict, list)) or value is None:
-            raise self.error(key, value, "must be a number or a string")
-        return value
-
-    def number(self, key: str, value: Any, *, positive: bool = True) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.error(key, value, "must be a number")
-        number = float(value)
-        if not math.isfinite(number) or (positive and not number > 0):
-            raise self.error(key, value, "must be a finite number > 0")
-        return number
-
-    def integer(self, key: str, value: Any) -> int:
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise self.error(key, value, "must be an integer >= 1")
-        return int(value)
-
-
-def _display(path: Path) -> str:
-    try:
-        return str(path.resolve().relative_to(Path.cwd().resolve()))
-    except ValueError:
-        return str(path)
-
-
 def study_file(path: str | Path) -> Path:
     """The ``study.yaml`` of a study directory (or the file itself)."""
     path = Path(path)
@@ -345,8 +272,8 @@ def load_study(path: str | Path) -> Study:
         case is loaded (with ``set``) and its problems are reported the same way.
     """
     file = study_file(path)
-    where = _display(file)
-    check = _Checker(where)
+    where = display_path(file)
+    check = Checker(where)
     doc = read_document(file, where)
     doc = check.mapping("", doc, TOP_KEYS)
     if "case" not in doc:
@@ -356,7 +283,7 @@ def load_study(path: str | Path) -> Study:
         raise check.error("case", doc["case"], "must be a path (string)")
     base = case_file(file.parent / doc["case"])
     if not base.exists():
-        raise check.error("case", doc["case"], f"file not found ({_display(base)})")
+        raise check.error("case", doc["case"], f"file not found ({display_path(base)})")
     fixed = check.mapping("set", doc.get("set"))
     for name, value in fixed.items():
         check.case_key("set", name)
@@ -385,7 +312,7 @@ def load_study(path: str | Path) -> Study:
         sizes = " x ".join(f"{len(v)} ({k})" for k, v in axes.items())
         raise check.error("sweep", ..., f"has {sizes} = {runs_count} combinations: at most "
                           f"{MAX_RUNS} runs in one study (split it, or sweep fewer values)")
-    case_where = _display(base)
+    case_where = display_path(base)
     document = read_document(base, case_where)
     if not isinstance(document, dict):
         raise case_error(case_where, "", document, "must be a mapping of sections")
@@ -416,7 +343,7 @@ def load_study(path: str | Path) -> Study:
                  fingerprint=fingerprint, name=study_name, resolved=resolved)
 
 
-def _variants(check: _Checker, value: Any, fixed: dict, axes: dict) -> tuple[dict, str | None]:
+def _variants(check: Checker, value: Any, fixed: dict, axes: dict) -> tuple[dict, str | None]:
     if value is None:
         return {}, None
     spec = check.mapping("variants", value, ("column", "values"))
@@ -444,7 +371,7 @@ def _variants(check: _Checker, value: Any, fixed: dict, axes: dict) -> tuple[dic
     return out, column
 
 
-def _measures(check: _Checker, value: Any, axes: dict, case: dict) -> dict:
+def _measures(check: Checker, value: Any, axes: dict, case: dict) -> dict:
     spec = check.mapping("measures", value, tuple(MEASURE_KEYS))
     if not spec:
         raise check.error("measures", ..., f"must name at least one of {', '.join(MEASURE_KEYS)}")
@@ -457,15 +384,15 @@ def _measures(check: _Checker, value: Any, axes: dict, case: dict) -> dict:
             raise check.error(f"{key}.exact", full["exact"],
                               f"must be one of {', '.join(measures.EXACT_SOLUTIONS)}")
         if "M" in full:
-            full["M"] = check.integer(f"{key}.M", full["M"])
+            full["M"] = check.count(f"{key}.M", full["M"])
             if full["M"] > MAX_SAMPLES:
                 raise check.error(f"{key}.M", full["M"], f"must be <= {MAX_SAMPLES}")
         if name == "errors":
             if full["t_M"] is None:
                 raise check.error(f"{key}.t_M", ..., "is required: samples at t_j = t_M j / M")
-            full["t_M"] = check.number(f"{key}.t_M", full["t_M"])
+            full["t_M"] = check.positive(f"{key}.t_M", full["t_M"])
         if name == "discrepancy":
-            full["T"] = check.number(f"{key}.T", full["T"])
+            full["T"] = check.positive(f"{key}.T", full["T"])
         if name == "eoc":
             if "errors" not in spec and "distance" not in spec:
                 raise check.error(key, options, "needs measures.errors or measures.distance "
@@ -485,12 +412,12 @@ def _measures(check: _Checker, value: Any, axes: dict, case: dict) -> dict:
     return out
 
 
-def _check_distance(check: _Checker, key: str, full: dict, case: dict) -> None:
+def _check_distance(check: Checker, key: str, full: dict, case: dict) -> None:
     """The options of ``measures.distance`` and whether the base case has an exact solution."""
     if not isinstance(full["rescale"], bool):
         raise check.error(f"{key}.rescale", full["rescale"], "must be true or false")
     if full["points"] is not None:
-        full["points"] = check.integer(f"{key}.points", full["points"])
+        full["points"] = check.count(f"{key}.points", full["points"])
         if full["points"] < 3:
             raise check.error(f"{key}.points", full["points"], "must be >= 3")
     solution = exact_solution_of(case, check.where)
@@ -524,7 +451,7 @@ def _check_distance(check: _Checker, key: str, full: dict, case: dict) -> None:
                             f"shapes only with rescale: true")
 
 
-def _tables(check: _Checker, value: Any, axes: dict, chosen: dict,
+def _tables(check: Checker, value: Any, axes: dict, chosen: dict,
             variant_column: str | None) -> list[Table]:
     if value is None:
         return []
@@ -610,7 +537,7 @@ _FORMAT_SPEC = re.compile(r"(?:.?[<>=^])?[-+ ]?z?#?0?(?P<width>[0-9]*)[,_]?"
                           r"(?:\.(?P<precision>[0-9]+))?[eEfFgGn%]?", re.DOTALL)
 
 
-def _check_format(check: _Checker, key: str, fmt: Any) -> None:
+def _check_format(check: Checker, key: str, fmt: Any) -> None:
     """A float format spec whose cells are at most :data:`MAX_FORMAT_WIDTH` wide.
 
     The width and precision are read from the text before the spec is ever used: ``format``
@@ -636,7 +563,7 @@ def _check_format(check: _Checker, key: str, fmt: Any) -> None:
         raise check.error(key, fmt, rule) from None
 
 
-def _published(check: _Checker, key: str, value: Any, layout: str) -> dict:
+def _published(check: Checker, key: str, value: Any, layout: str) -> dict:
     """``eoc``: N -> three rows (p = 1, 2, inf) of six numbers (E, EOC for q = 1, 2, inf);
     ``grid``: row label -> a list of numbers, one per column (null where not published)."""
     value = check.mapping(key, value)
@@ -801,7 +728,7 @@ def write_outputs(study: Study, records: Sequence[Record]) -> None:
 def read_previous(study: Study) -> dict[tuple, Record]:
     """Finished runs of an earlier invocation (``runs.csv`` + ``results.csv``), by run key."""
     out = study.output_dir
-    where = _display(study.file)
+    where = display_path(study.file)
     runs_file, results_file, meta = out / "runs.csv", out / "results.csv", out / "study.json"
     if not runs_file.exists():
         return {}
@@ -811,7 +738,7 @@ def read_previous(study: Study) -> dict[tuple, Record]:
         except (OSError, ValueError):
             previous = None
         if previous is not None and previous != study.fingerprint:
-            raise case_error(where, "", ..., f"{_display(out)} holds results of a different "
+            raise case_error(where, "", ..., f"{display_path(out)} holds results of a different "
                             f"study (the base case, set, variants or measures changed): use "
                             f"--force to discard them")
     by_key = {r.key: r for r in study.runs}
@@ -1409,7 +1336,7 @@ def main(argv: Sequence[str], should_stop: Callable[[], bool] | None = None) -> 
     state = "stopped" if stopped else "done"
     say(f"{study.name}: {state}: {total} runs, {finished} finished, {failed} failed, "
         f"{skipped} skipped, {total - finished - failed} pending; wall time "
-        f"{_time.perf_counter() - wall0:.1f} s; wrote {_display(out)}/results.csv, runs.csv, "
+        f"{_time.perf_counter() - wall0:.1f} s; wrote {display_path(out)}/results.csv, runs.csv, "
         f"table.md")
     if stopped:
         return EXIT_STOPPED
@@ -1437,7 +1364,7 @@ def _execute(study: Study, args, records: list[Record], pending: list[Record], d
         return stop(" before the cluster was ready")
     stopped = False
     try:
-        where = _display(study.case_file)
+        where = display_path(study.case_file)
         futures = {}
         for record in pending:
             future = client.submit(execute_run, study.document, str(study.case_file), where,
