@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from flow.defaults import VELOCITY
 from flow.errors import FlowError
 from flow.expr import Expression, parse_expression
 from flow.surfaces import GraphSurface, graph_surface, projected_law
@@ -137,7 +138,7 @@ def curvature() -> NormalVelocity:
     return NormalVelocity("curvature", _w("1", "curvature"), _f("0", "curvature"))
 
 
-def power(gamma: float, epsilon: float = 1e-3) -> NormalVelocity:
+def power(gamma: float, epsilon: float = VELOCITY["epsilon"]) -> NormalVelocity:
     """``beta = |k|^(gamma-1) k``; for ``gamma < 1``, ``|k|^-1`` is capped at ``1/epsilon`` (Remark 1).
 
     One expression for every ``gamma``, ``w = max(|k|, eps)^(gamma - 1)`` with ``eps = epsilon``
@@ -150,7 +151,7 @@ def power(gamma: float, epsilon: float = 1e-3) -> NormalVelocity:
     return NormalVelocity("power", w, _f("0", "power"))
 
 
-def affine(epsilon: float = 1e-3) -> NormalVelocity:
+def affine(epsilon: float = VELOCITY["epsilon"]) -> NormalVelocity:
     """``beta = k^(1/3)`` (signed cube root), the affine scale space; ``w = |k|^(-2/3)`` regularized."""
     law = power(1.0 / 3.0, epsilon)
     return NormalVelocity("affine", law.w, law.F)
@@ -216,8 +217,9 @@ def surface(z: str, F: str = "0") -> NormalVelocity:
     return NormalVelocity("surface", w, f, surface=graph)
 
 
-def geodesic(intensity: FloatArray, box, edge: str = "inverse-quadratic", smoothing: float = 0.01,
-             edge_scale: float = 1.0) -> NormalVelocity:
+def geodesic(intensity: FloatArray, box, edge: str = VELOCITY["edge"],
+             smoothing: float = VELOCITY["smoothing"],
+             edge_scale: float = VELOCITY["edge_scale"]) -> NormalVelocity:
     """Geodesic image flow ``beta = gamma(x) k - grad gamma(x) . n``, ``gamma = f(|grad I| / edge_scale)``.
 
     Parameters
@@ -263,7 +265,8 @@ def geodesic(intensity: FloatArray, box, edge: str = "inverse-quadratic", smooth
         image=np.ascontiguousarray(image), box=box)
 
 
-def sharp_image(intensity: FloatArray, box, F_max: float = 30.0, F_min: float = -30.0) -> NormalVelocity:
+def sharp_image(intensity: FloatArray, box, F_max: float = VELOCITY["F_max"],
+                F_min: float = VELOCITY["F_min"]) -> NormalVelocity:
     """Sharp-image flow ``beta = k + F(x)``, ``F = F_max - (F_max - F_min) I(x)`` (Fig. 11)."""
     box = np.asarray(box, dtype=float)
     F = _f("F_max - (F_max - F_min)*image(x1, x2)", "sharp-image", _IMAGE_FUNCTIONS,

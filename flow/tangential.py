@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flow.defaults import TANGENTIAL
 from flow.errors import FlowError
 from flow.expr import Expression, parse_expression
 from flow.codes import TANGENTIAL_ADJUSTED, TANGENTIAL_CRYSTALLINE, TANGENTIAL_NONE
@@ -43,7 +44,8 @@ class ShapeFunction:
         return np.broadcast_to(self.phi.evaluate(k=k), np.shape(k)) * 1.0
 
 
-def shape_function(name: str = "uniform", *, epsilon: float = 0.0, p: float = 1.0,
+def shape_function(name: str = TANGENTIAL["shape"], *, epsilon: float = TANGENTIAL["epsilon"],
+                   p: float = TANGENTIAL["p"],
                    phi: str | None = None, where: str = "tangential.phi") -> ShapeFunction:
     """Build the shape function registered as ``name``.
 
@@ -89,23 +91,27 @@ class Tangential:
     kind : {"none", "curvature-adjusted", "crystalline"}
         ``alpha = 0``; eqs. (3.3)-(3.4); or ``alpha = -d_s beta / k`` (Example 3, convex curves).
     shape : ShapeFunction
-        ``phi`` of ``curvature-adjusted`` (``abs`` for ``crystalline``, ``uniform`` for ``none``:
-        the shape the relative local length ``r_phi`` is reported with).
+        ``phi`` of ``curvature-adjusted`` (default: that of the case schema,
+        :data:`flow.defaults.TANGENTIAL`); ``abs`` for ``crystalline``, ``uniform`` for
+        ``none``: the shape the relative local length ``r_phi`` is reported with.
     kappa1, kappa2 : float
         Relaxation ``omega = kappa1 + kappa2 <k beta>``.
     """
 
-    kind: str = "curvature-adjusted"
+    kind: str = TANGENTIAL["kind"]
     shape: ShapeFunction | None = None
-    kappa1: float = 0.0
-    kappa2: float = 0.0
+    kappa1: float = TANGENTIAL["kappa1"]
+    kappa2: float = TANGENTIAL["kappa2"]
 
     def __post_init__(self) -> None:
         if self.kind not in MODES:
             raise FlowError(f"unknown tangential velocity {self.kind!r} (known: {', '.join(MODES)})")
         if self.shape is None:
-            default = "abs" if self.kind == "crystalline" else "uniform"
-            object.__setattr__(self, "shape", shape_function(default))
+            if self.kind == "curvature-adjusted":
+                shape = shape_function()  # the case's default, tangential.shape
+            else:
+                shape = shape_function("abs" if self.kind == "crystalline" else "uniform")
+            object.__setattr__(self, "shape", shape)
 
     @property
     def mode(self) -> int:
@@ -113,7 +119,7 @@ class Tangential:
         return MODES[self.kind]
 
 
-def curvature_adjusted(shape: str = "smoothed", kappa1: float = 100.0, kappa2: float = 100.0,
-                       **parameters) -> Tangential:
+def curvature_adjusted(shape: str = TANGENTIAL["shape"], kappa1: float = TANGENTIAL["kappa1"],
+                       kappa2: float = TANGENTIAL["kappa2"], **parameters) -> Tangential:
     """The curvature adjusted tangential velocity of eqs. (3.3)-(3.4)."""
     return Tangential("curvature-adjusted", shape_function(shape, **parameters), kappa1, kappa2)

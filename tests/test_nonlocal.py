@@ -15,7 +15,7 @@ from flow.tangential import curvature_adjusted
 
 def _history(law, x, control, every):
     rows = []
-    result = evolve(x, law, curvature_adjusted(), control, cadence=Cadence(every=every),
+    result = evolve(x, law, curvature_adjusted(epsilon=0.0), control, cadence=Cadence(every=every),
                     on_output=lambda s: rows.append((s.t, s.length, s.area)))
     assert result.status == "finished", result.message
     return result, np.array(rows)
@@ -53,7 +53,7 @@ def test_a_time_dependent_force_matches_its_ode_on_a_circle() -> None:
     errors = []
     for n in (64, 128):
         law = laws.expression(w="1", F="sin(t)")
-        result = evolve(exact.circle(n, 1.0), law, curvature_adjusted(),
+        result = evolve(exact.circle(n, 1.0), law, curvature_adjusted(epsilon=0.0),
                         TimeControl(step=0.05 / n**2, end=0.3))
         ode = solve_ivp(lambda t, r: -1.0 / r - np.sin(t), (0.0, 0.3), [1.0], rtol=1e-12,
                         atol=1e-14)
@@ -66,7 +66,7 @@ def test_length_and_area_in_an_expression_law() -> None:
     """w = L / (2 pi) = R and F = -A / pi = -R^2 give beta = 1 - R^2: R = tanh(atanh(R0) - t)."""
     law = laws.expression(w="L/(2*pi)", F="-A/pi")
     n = 128
-    result = evolve(exact.circle(n, 0.5), law, curvature_adjusted(),
+    result = evolve(exact.circle(n, 0.5), law, curvature_adjusted(epsilon=0.0),
                     TimeControl(step=0.05 / n**2, end=0.2))
     assert _radius(result) == pytest.approx(math.tanh(math.atanh(0.5) - 0.2), abs=2e-4)
 
@@ -85,7 +85,7 @@ def test_expression_laws_run_compiled_without_a_python_call_per_step() -> None:
 
         sys.setprofile(profile)
         try:
-            result = evolve(x, law, curvature_adjusted(), TimeControl(step=1e-6, end=steps * 1e-6),
+            result = evolve(x, law, curvature_adjusted(epsilon=0.0), TimeControl(step=1e-6, end=steps * 1e-6),
                             poll_steps=100_000)
         finally:
             sys.setprofile(None)

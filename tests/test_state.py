@@ -79,7 +79,7 @@ def test_three_circles_shrink_and_vanish_one_by_one() -> None:
                 radius = np.hypot(*(points - centers[curve_id]).T)
                 errors.append(float(np.abs(radius - exact_r).max()))
 
-    result = evolve(state, curvature(), curvature_adjusted(), TimeControl(step=0.1 / n**2,
+    result = evolve(state, curvature(), curvature_adjusted(epsilon=0.0), TimeControl(step=0.1 / n**2,
                                                                           end=0.6),
                     cadence=Cadence(every=0.01), on_output=on_output, on_event=events.append)
     assert max(errors) < 2e-3, max(errors)
@@ -96,7 +96,7 @@ def test_three_circles_shrink_and_vanish_one_by_one() -> None:
 
 def test_a_curve_vanishing_before_the_end_leaves_the_others_to_the_end() -> None:
     state = State.from_curves([circle(32, 1.0), circle(32, 0.3, (3.0, 0.0))])
-    result = evolve(state, curvature(), curvature_adjusted(), TimeControl(step=1e-4, end=0.1))
+    result = evolve(state, curvature(), curvature_adjusted(epsilon=0.0), TimeControl(step=1e-4, end=0.1))
     assert result.status == "finished" and result.reason == "end"
     assert result.final.t == 0.1
     assert result.final.ids.tolist() == [0]

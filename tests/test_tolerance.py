@@ -17,7 +17,7 @@ from flow.tangential import curvature_adjusted
 
 def _run(n: int, control: TimeControl, cadence: Cadence = Cadence()):
     snapshots = []
-    result = evolve(exact.ellipse(n, 2.0, 1.0), laws.curvature(), curvature_adjusted(), control,
+    result = evolve(exact.ellipse(n, 2.0, 1.0), laws.curvature(), curvature_adjusted(epsilon=0.0), control,
                     cadence=cadence, on_output=snapshots.append)
     assert result.status == "finished", result.message
     return result, snapshots
@@ -60,7 +60,7 @@ def test_the_tolerance_controls_the_time_error():
 
 def test_the_circle_radius_with_a_tolerance():
     n = 128
-    result = evolve(exact.circle(n, 1.0), laws.curvature(), curvature_adjusted(),
+    result = evolve(exact.circle(n, 1.0), laws.curvature(), curvature_adjusted(epsilon=0.0),
                     TimeControl(step=None, tolerance=1e-8, end=0.3))
     radius = np.hypot(*result.final.x.T)
     assert np.abs(radius - math.sqrt(1 - 0.6)).max() < 5e-4  # the O(h^2) of N = 128
