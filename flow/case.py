@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import inspect
 import io
 import math
 import re
@@ -853,36 +854,29 @@ def _check_smoothing(velocity: dict, shape: tuple[int, int], where: str) -> None
                      f"{2 * int(4 * MAX_SMOOTHING_PIXELS + 0.5) + 1} pixels)")
 
 
+#: The keys of the ``velocity`` section that an image law (one whose builder takes the
+#: ``intensity``) reads itself: the image is loaded and passed as ``intensity`` and ``box``.
+IMAGE_KEYS = ("image", "domain", "invert")
+
+
 def build_law(velocity: dict, where: str, directory: Path) -> NormalVelocity:
-    """The normal velocity law of the ``velocity`` section."""
+    """The normal velocity law of the ``velocity`` section, built by its registry entry.
+
+    The resolved section holds only the keys that apply to its law (:data:`SCHEMA`); those
+    given (not None) are the keyword arguments of the law's builder in
+    :data:`flow.laws.LAWS`, and an image law gets the image of ``velocity.image``.
+    """
     law = velocity["law"]
+    arguments = {key: value for key, value in velocity.items()
+                 if key != "law" and key not in IMAGE_KEYS and value is not None}
     try:
-        if law in ("curvature", "area-preserving", "length-preserving"):
-            return laws.LAWS[law]()
-        if law == "power":
-            return laws.power(velocity["gamma"], velocity["epsilon"])
-        if law == "affine":
-            return laws.affine(velocity["epsilon"])
-        if law == "anisotropic":
-            return laws.anisotropic(velocity["w"])
-        if law == "forced":
-            return laws.forced(velocity["w"], velocity["F"])
-        if law == "position":
-            if velocity.get("force"):
-                extra = {k: velocity[k] for k in ("p", "q") if velocity.get(k) is not None}
-                return laws.position(force=velocity["force"], **extra)
-            return laws.position(F=velocity["F"])
-        if law == "expression":
-            return laws.expression(velocity.get("w") or "1", velocity.get("F") or "0")
-        if law == "surface":
-            return laws.surface(velocity["z"], velocity.get("F") or "0")
-        image = load_image(directory / velocity["image"], where, velocity["invert"],
-                           given=velocity["image"])
-        if law == "geodesic":
-            _check_smoothing(velocity, image.shape, where)
-            return laws.geodesic(image, velocity["domain"], velocity["edge"],
-                                 velocity["smoothing"], velocity["edge_scale"])
-        return laws.sharp_image(image, velocity["domain"], velocity["F_max"], velocity["F_min"])
+        if "intensity" in inspect.signature(laws.LAWS[law]).parameters:
+            image = load_image(directory / velocity["image"], where, velocity["invert"],
+                               given=velocity["image"])
+            if "smoothing" in arguments:
+                _check_smoothing(velocity, image.shape, where)
+            arguments.update(intensity=image, box=velocity["domain"])
+        return laws.make_law(law, **arguments)
     except ExpressionError as err:
         raise case_error(where, "velocity", ..., str(err)) from None
 
