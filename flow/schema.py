@@ -155,7 +155,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "law": Key("choice", "curvature", "normal velocity law", choices=tuple(laws.LAWS)),
         "gamma": Key("number", 1.0, "exponent of the power law", low=0, low_open=True,
                      applies=_only("law", "power")),
-        "epsilon": Key("number", VELOCITY["epsilon"], "regularization of |k|^-1 for sublinear laws (Remark 1)",
+        "epsilon": Key("number", VELOCITY["epsilon"],
+                       "regularization of |k|^-1 for sublinear laws (Remark 1)",
                        low=0, low_open=True, applies=_only("law", "power", "affine")),
         "w": Key("expr", None, "w(x1, x2, nu, k)", variables=laws.W_VARIABLES,
                  applies=_only("law", "anisotropic", "forced", "expression")),
@@ -176,10 +177,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
                       applies=_only("law", "geodesic", "sharp-image")),
         "edge": Key("choice", VELOCITY["edge"], "f(s) = 1/(1+s^2) or exp(-s)",
                     choices=EDGE_DETECTORS, applies=_only("law", "geodesic")),
-        "smoothing": Key("number", VELOCITY["smoothing"], "Gaussian smoothing of I before the gradient (length)",
+        "smoothing": Key("number", VELOCITY["smoothing"],
+                         "Gaussian smoothing of I before the gradient (length)",
                          low=0, applies=_only("law", "geodesic")),
-        "edge_scale": Key("number", VELOCITY["edge_scale"], "s = |grad I| / edge_scale", low=0, low_open=True,
-                          applies=_only("law", "geodesic")),
+        "edge_scale": Key("number", VELOCITY["edge_scale"], "s = |grad I| / edge_scale", low=0,
+                          low_open=True, applies=_only("law", "geodesic")),
         "F_max": Key("number", VELOCITY["F_max"], "force on black (background)",
                      applies=_only("law", "sharp-image")),
         "F_min": Key("number", VELOCITY["F_min"], "force on white (object)",
@@ -190,8 +192,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
                     choices=TANGENTIAL_KINDS),
         "shape": Key("choice", TANGENTIAL["shape"], "shape function phi", choices=SHAPES,
                      applies=_only("kind", "curvature-adjusted")),
-        "epsilon": Key("number", TANGENTIAL["epsilon"], "eps of smoothed (in [0, 1]) or sqrt (> 0)", low=0,
-                       applies=_only("kind", "curvature-adjusted")),
+        "epsilon": Key("number", TANGENTIAL["epsilon"], "eps of smoothed (in [0, 1]) or sqrt (> 0)",
+                       low=0, applies=_only("kind", "curvature-adjusted")),
         "p": Key("number", TANGENTIAL["p"], "p of |k|^p", low=0, low_open=True,
                  applies=_only("kind", "curvature-adjusted")),
         "phi": Key("expr", None, "phi(k) for shape: expression", variables=("k",),
@@ -350,10 +352,11 @@ def check_structure(document: Any, where: str, key: str = "") -> None:
         if not isinstance(node, (dict, list)):
             continue
         if id(node) in path:
-            raise case_error(where, key, ..., "a YAML alias refers to a collection that contains it: "
-                         "a case must be a finite tree of values")
+            raise case_error(where, key, ..., "a YAML alias refers to a collection that contains "
+                             "it: a case must be a finite tree of values")
         if depth >= MAX_NESTING:
-            raise case_error(where, key, ..., f"values are nested more than {MAX_NESTING} levels deep")
+            raise case_error(where, key, ...,
+                             f"values are nested more than {MAX_NESTING} levels deep")
         if id(node) in seen:
             continue
         seen.add(id(node))
@@ -590,7 +593,8 @@ def resolve_case(document: Any, where: str, directory: Path) -> dict:
             resolved[name] = checker.check("", name, document[name], spec).strip() if isinstance(
                 document[name], str) else checker.check("", name, document[name], spec)
     if document.get("curves") is not None and document.get("curve") is not None:
-        raise case_error(where, "curves", ..., "give curve (one curve) or curves (a list), not both")
+        raise case_error(where, "curves", ...,
+                         "give curve (one curve) or curves (a list), not both")
     for section, keys in SCHEMA.items():
         if section == "curve" and document.get("curves") is not None:
             resolved["curves"] = _resolve_curves(checker, document["curves"], keys)
@@ -683,8 +687,8 @@ def check_combinations(resolved: dict, where: str) -> None:
         raise case_error(where, "velocity.F", ..., "is required for velocity.law: forced")
     if law == "position":
         if (velocity.get("F") is None) == (velocity.get("force") is None):
-            raise case_error(where, "velocity.F", velocity.get("F", ...),
-                            "give exactly one of velocity.F and velocity.force for the position law")
+            raise case_error(where, "velocity.F", velocity.get("F", ...), "give exactly one of "
+                             "velocity.F and velocity.force for the position law")
         if velocity.get("force") is None:
             for key in ("p", "q"):
                 if velocity.get(key) is not None:
@@ -694,8 +698,8 @@ def check_combinations(resolved: dict, where: str) -> None:
         raise case_error(where, "velocity.z", ..., "is required for velocity.law: surface")
     if time.get("tolerance") is not None and law in ("area-preserving", "length-preserving"):
         raise case_error(where, "time.tolerance", time["tolerance"], f"does not apply to the "
-                     f"nonlocal law {law!r} (its constraint is kept step by step, which the "
-                     "extrapolation of two step sizes would break): use time.step")
+                         f"nonlocal law {law!r} (its constraint is kept step by step, which the "
+                         "extrapolation of two step sizes would break): use time.step")
     if law in ("geodesic", "sharp-image") and velocity.get("image") is None:
         raise case_error(where, "velocity.image", ..., f"is required for velocity.law: {law}")
     if law == "sharp-image" and not velocity["F_min"] < velocity["F_max"]:
@@ -704,7 +708,8 @@ def check_combinations(resolved: dict, where: str) -> None:
         shape = tangential["shape"]
         eps = tangential["epsilon"]
         if shape == "smoothed" and not 0.0 <= eps <= 1.0:
-            raise case_error(where, "tangential.epsilon", eps, "must be in [0, 1] for shape smoothed")
+            raise case_error(where, "tangential.epsilon", eps,
+                             "must be in [0, 1] for shape smoothed")
         if shape == "sqrt" and not eps > 0.0:
             raise case_error(where, "tangential.epsilon", eps, "must be > 0 for shape sqrt")
         if shape == "expression" and tangential.get("phi") is None:
@@ -712,10 +717,10 @@ def check_combinations(resolved: dict, where: str) -> None:
     if any(not curve["closed"] for _, curve in curve_sections(resolved)):
         if law in ("area-preserving", "length-preserving"):
             raise case_error(where, "velocity.law", law, "applies to closed curves only (the case "
-                         "has an open curve)")
+                             "has an open curve)")
         if tangential["kind"] == "crystalline":
             raise case_error(where, "tangential.kind", "crystalline", "applies to closed curves "
-                         "only (the case has an open curve): use curvature-adjusted")
+                             "only (the case has an open curve): use curvature-adjusted")
     if time["end"] is None and time["stop_area_ratio"] is None and time["stop_stationary"] is None:
         raise case_error(where, "time.end", ..., "is required (or a stopping rule: "
                         "time.stop_area_ratio or time.stop_stationary)")
@@ -730,38 +735,39 @@ def _check_curve(curve: dict, name: str, where: str) -> None:
     kind = curve["type"]
     if kind in CLOSED_TYPES and not curve["closed"]:
         kinds = ", ".join(t for t in CURVE_TYPES if t not in CLOSED_TYPES)
-        raise case_error(where, f"{name}.closed", False, f"{name}.type {kind} is a closed curve; an "
-                     f"open curve is of type {kinds}")
+        raise case_error(where, f"{name}.closed", False, f"{name}.type {kind} is a closed curve; "
+                         f"an open curve is of type {kinds}")
     if kind in OPEN_TYPES and curve["closed"]:
         raise case_error(where, f"{name}.closed", True, f"must be false for {name}.type: {kind} "
-                     "(an open curve)")
+                         "(an open curve)")
     if not curve["closed"]:
         _check_open_curve(curve, name, where)
     if curve["type"] == "parametric":
         for key in ("x1", "x2"):
             if curve.get(key) is None:
-                raise case_error(where, f"{name}.{key}", ..., "is required for curve.type: parametric")
+                raise case_error(where, f"{name}.{key}", ...,
+                                 "is required for curve.type: parametric")
     if curve["type"] == "file" and curve.get("file") is None:
         raise case_error(where, f"{name}.file", ..., "is required for curve.type: file")
     if curve["type"] == "exact":
         t_max = exact_solution_of({"curve": curve}, where).t_max
         if not curve["t0"] < t_max:
             raise case_error(where, f"{name}.t0", curve["t0"], f"must be < {t_max:g} for "
-                         f"curve.exact: {curve['exact']} (the curve vanishes at t = {t_max:g})")
+                             f"curve.exact: {curve['exact']} (the curve vanishes at t = {t_max:g})")
     if curve.get("placement") == "shape-function":
         if curve.get("placement_shape") == "expression" and curve.get("placement_phi") is None:
             raise case_error(where, f"{name}.placement_phi", ...,
-                         "is required for placement_shape: expression")
+                             "is required for placement_shape: expression")
         if curve["placement_shape"] == "smoothed" and not curve["placement_epsilon"] <= 1.0:
             raise case_error(where, f"{name}.placement_epsilon", curve["placement_epsilon"],
-                         "must be in [0, 1] for placement_shape smoothed")
+                             "must be in [0, 1] for placement_shape smoothed")
 
 
 def _check_open_curve(curve: dict, name: str, where: str) -> None:
     """Rules of an open curve section: its type's keys and its end conditions."""
     if curve["placement"] != "uniform":
         raise case_error(where, f"{name}.placement", curve["placement"], "an open curve is placed "
-                     "uniformly in its parameter: use placement: uniform")
+                         "uniformly in its parameter: use placement: uniform")
     if curve["type"] == "segment":
         for key in ("from", "to"):
             if curve.get(key) is None:
@@ -770,7 +776,7 @@ def _check_open_curve(curve: dict, name: str, where: str) -> None:
             raise case_error(where, f"{name}.to", curve["to"], f"must differ from {name}.from")
     if curve["type"] == "arc" and curve["angles"][0] == curve["angles"][1]:
         raise case_error(where, f"{name}.angles", curve["angles"], "the first and last angle must "
-                     "differ")
+                         "differ")
     for side, end in curve["ends"].items():
         key = f"{name}.ends.{side}"
         if end["condition"] == "moving":
@@ -782,7 +788,7 @@ def _check_open_curve(curve: dict, name: str, where: str) -> None:
             for part in required:
                 if end.get(part) is None:
                     raise case_error(where, f"{key}.{part}", ..., f"is required for a slide end on "
-                                 f"a {end['wall']}")
+                                     f"a {end['wall']}")
             if end["wall"] == "line" and end["direction"] == [0.0, 0.0]:
                 raise case_error(where, f"{key}.direction", end["direction"], "must not be zero")
 
@@ -815,7 +821,7 @@ def exact_solution_of(resolved: dict, where: str = "case") -> exact.ExactSolutio
             return exact.wulff_shape(curve["sigma"])
         except ValueError as err:
             raise case_error(where, "curve.sigma", curve["sigma"],
-                         "must" + str(err).rsplit(": must", 1)[-1]) from None
+                             "must" + str(err).rsplit(": must", 1)[-1]) from None
     velocity = resolved.get("velocity", {})
     if curve["type"] == "circle" and velocity.get("law") in ("curvature", "power"):
         gamma = velocity.get("gamma", 1.0) if velocity["law"] == "power" else 1.0
