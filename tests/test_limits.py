@@ -29,7 +29,7 @@ import numpy as np
 import pytest
 import yaml
 
-from flow import cachedir, laws, study
+from flow import cachedir, laws, study, study_execute
 from flow.case import (
     MAX_CASE_BYTES,
     MAX_IMAGE_PIXELS,
@@ -976,18 +976,18 @@ def test_waits_on_an_external_scheduler_have_deadlines(tmp_path, base, monkeypat
     scheduler = dask_scheduler(port)
     try:
         if what == "no-workers":
-            monkeypatch.setattr(study, "STARTUP_TIMEOUT", 2.0)
+            monkeypatch.setattr(study_execute, "STARTUP_TIMEOUT", 2.0)
             message = r"^flow study: no Dask worker joined within 2 s; completed runs are kept$"
         else:
-            monkeypatch.setattr(study, "LOST_TIMEOUT", 2.0)
-            count = study._worker_count
+            monkeypatch.setattr(study_execute, "LOST_TIMEOUT", 2.0)
+            count = study_execute._worker_count
 
             def count_then_kill(*args):  # called in the run loop, once connected
                 if scheduler.poll() is None:
                     scheduler.terminate()
                     scheduler.wait(30)
                 return count(*args)
-            monkeypatch.setattr(study, "_worker_count", count_then_kill)
+            monkeypatch.setattr(study_execute, "_worker_count", count_then_kill)
             message = (r"^flow study: lost the connection to the Dask scheduler( for 2 s)? "
                        r"\(client \w+\); completed runs are kept, rerun to resume$")
         with pytest.raises(FlowError, match=message):
