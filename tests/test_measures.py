@@ -10,6 +10,7 @@ import pytest
 from scipy.spatial.distance import directed_hausdorff as scipy_directed
 
 from flow import exact, measures
+import published
 
 
 def snapshot(t: float, x=None, length: float = 0.0, area: float = 0.0):
@@ -120,8 +121,9 @@ def test_eoc_is_log2_of_the_error_ratio():
 
 
 def test_eoc_of_the_published_table_2():
-    # Table 2, N = 32, p = 1, q = 1: log2(0.5380220 / 0.1792467) = 1.586 as printed.
-    assert measures.eoc(0.5380220, 0.1792467) == pytest.approx(1.586, abs=5e-4)
+    # Table 2 (the study file), N = 32, p = 1, q = 1: log2(0.5380220 / 0.1792467) = 1.586.
+    e16, e32 = published.errors(0.0, 16)[0][0], published.errors(0.0, 32)[0][0]
+    assert measures.eoc(e16, e32) == pytest.approx(published.eoc(0.0, 32)[0][0], abs=5e-4)
 
 
 def test_exact_scales():

@@ -17,6 +17,7 @@ from flow.geometry import compute_area, compute_edge_lengths, compute_length
 from flow.laws import affine, anisotropic, curvature
 from flow.solver import TimeControl, evolve
 from flow.tangential import Tangential, curvature_adjusted
+import published
 
 NONE = Tangential("none")
 
@@ -207,33 +208,8 @@ def test_clockwise_input_gives_the_same_curve():
 
 # --- affine flow: Tables 2 and 3 ----------------------------------------------------------------
 
-# Published E_{p,q}(N): TABLES[eps][N][q][p], q and p in (1, 2, inf).
-TABLES = {
-    0.0: {
-        16: [[0.5380220, 0.5509331, 0.6336300], [1.0534598, 1.0704854, 1.2142337],
-             [5.9554974, 6.0404891, 6.8679124]],
-        32: [[0.1792467, 0.1825282, 0.2122894], [0.3427337, 0.3437584, 0.3692181],
-             [1.8652997, 1.8668395, 1.9453397]],
-        64: [[0.0537848, 0.0552922, 0.0691816], [0.1018371, 0.1024454, 0.1161671],
-             [0.5383176, 0.5391202, 0.5812710]],
-        128: [[0.0148900, 0.0154231, 0.0202166], [0.0281297, 0.0283963, 0.0334721],
-              [0.1466961, 0.1470527, 0.1622977]],
-        256: [[0.0038891, 0.0040411, 0.0053923], [0.0073462, 0.0074271, 0.0088928],
-              [0.0381401, 0.0382441, 0.0425560]],
-    },
-    0.1: {
-        16: [[0.5290974, 0.5419132, 0.6255006], [1.0325342, 1.0494491, 1.1963774],
-             [5.8214106, 5.9054873, 6.7533333]],
-        32: [[0.1743048, 0.1774370, 0.2056751], [0.3314933, 0.3324330, 0.3553780],
-             [1.7951405, 1.7964082, 1.8597097]],
-        64: [[0.0518231, 0.0532112, 0.0656620], [0.0974615, 0.0979813, 0.1092110],
-             [0.5117050, 0.5122756, 0.5425148]],
-        128: [[0.0142197, 0.0146984, 0.0188710], [0.0266349, 0.0268569, 0.0309018],
-              [0.1377070, 0.1379516, 0.1485155]],
-        256: [[0.0036908, 0.0038251, 0.0049766], [0.0069038, 0.0069696, 0.0081078],
-              [0.0354977, 0.0355656, 0.0384550]],
-    },
-}
+# Published E_{p,q}(N): TABLES[eps][N][q][p], q and p in (1, 2, inf), from the study file.
+TABLES = {eps: {n: published.errors(eps, n) for n in (16, 32, 64, 128, 256)} for eps in (0.0, 0.1)}
 A_AXIS, B_AXIS = 3.0, 1.0
 SAMPLES = [1.5 * j / 200 for j in range(200)]
 _AFFINE_CACHE: dict = {}
@@ -284,8 +260,8 @@ def _sizes(*fast: int, slow=()) -> list:
 @pytest.mark.parametrize("n", _sizes(16, 32, 64, slow=(128, 256)))
 def test_affine_errors_match_published_tables(eps, n):
     computed = affine_errors(eps, n)
-    published = np.array(TABLES[eps][n])
-    relative = np.abs(computed / published - 1.0)
+    want = np.array(TABLES[eps][n])
+    relative = np.abs(computed / want - 1.0)
     assert np.max(relative) < 1e-4, (f"max relative difference {np.max(relative):.2e}\n"
                                      + format_table(eps, [n]))
 

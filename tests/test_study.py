@@ -18,6 +18,7 @@ import yaml
 
 from flow import study
 from flow.errors import CaseError
+import published
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = ROOT / "cases"
@@ -47,19 +48,10 @@ def read_rows(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
-# Tables 2 and 3 as printed: (eps, N) -> rows q = 1, 2, inf (labelled "p" in the paper) of
-# E_{p,q} for the spatial p = 1, 2, inf (docs/method.md, "Reading Tables 2-5").
-PUBLISHED = {
-    (0.0, 16): [[0.5380220, 0.5509331, 0.6336300], [1.0534598, 1.0704854, 1.2142337],
-                [5.9554974, 6.0404891, 6.8679124]],
-    (0.0, 32): [[0.1792467, 0.1825282, 0.2122894], [0.3427337, 0.3437584, 0.3692181],
-                [1.8652997, 1.8668395, 1.9453397]],
-    (0.1, 16): [[0.5290974, 0.5419132, 0.6255006], [1.0325342, 1.0494491, 1.1963774],
-                [5.8214106, 5.9054873, 6.7533333]],
-    (0.1, 32): [[0.1743048, 0.1774370, 0.2056751], [0.3314933, 0.3324330, 0.3553780],
-                [1.7951405, 1.7964082, 1.8597097]],
-}
-PUBLISHED_EOC = {(0.0, 32): 1.586, (0.1, 32): 1.602}  # EOC_{1,1}(32)
+# Tables 2 and 3 as printed (in the study file): (eps, N) -> rows q = 1, 2, inf (labelled "p"
+# in the paper) of E_{p,q} for the spatial p = 1, 2, inf (docs/method.md, "Reading Tables 2-5").
+PUBLISHED = {(eps, n): published.errors(eps, n) for eps in (0.0, 0.1) for n in (16, 32)}
+PUBLISHED_EOC = {(eps, 32): published.eoc(eps, 32)[0][0] for eps in (0.0, 0.1)}  # EOC_{1,1}
 
 
 def check_published(results: list[dict], keys) -> None:
