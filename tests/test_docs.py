@@ -145,7 +145,8 @@ def test_the_case_reference_holds_every_key_of_the_schema(built):
 
 def test_the_api_reference_documents_the_public_api(built):
     text = (built / "api.html").read_text(encoding="utf-8")
-    for name in ("flow.runner.run_case", "flow.case.load_case", "flow.solver.evolve",
+    for name in ("flow.runner.run_case", "flow.build.load_case", "flow.schema.SCHEMA",
+                 "flow.schema.case_error", "flow.study_spec.load_study", "flow.solver.evolve",
                  "flow.solver.TimeControl", "flow.state.State", "flow.stepper.Stepper",
                  "flow.io.read_series", "flow.io.read_history",
                  "flow.laws.make_law", "flow.tangential.shape_function",

@@ -1,7 +1,7 @@
 """Sphinx directives of the flow documentation that read the code (no copies in the docs).
 
 ``{flow-case-reference}``
-    The case-file reference generated from :data:`flow.case.SCHEMA`
+    The case-file reference generated from :data:`flow.schema.SCHEMA`
     (:func:`flow.reference.case_reference_markdown`), so the documented keys, defaults and
     rules are the ones the loader applies.
 ``{flow-law-table}``
