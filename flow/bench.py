@@ -14,7 +14,6 @@ both speeds.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import shutil
@@ -22,6 +21,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -297,26 +297,6 @@ def run_topology_benchmark(points: int = 2000, steps: int = 300, repeat: int = 3
     return rows
 
 
-def _sizes(text: str) -> tuple[int, ...]:
-    try:
-        sizes = tuple(int(part) for part in text.split(",") if part.strip())
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--sizes {text!r}: expected integers like 64,256,1024") from None
-    if not sizes or min(sizes) < 3:
-        raise argparse.ArgumentTypeError(f"--sizes {text!r}: every N must be >= 3")
-    return sizes
-
-
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} must be >= 1")
-    return value
-
-
 def _table(rows: list[dict]) -> str:
     with_c = any("c_ns_per_point_step" in row for row in rows)
     header = f"{'N':>6} {'steps':>8} {'us/step':>10} {'ns/point/step':>14}"
@@ -332,44 +312,47 @@ def _table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``flow bench``: time the scheme on the Table 6 problem; ``--c`` compares with C."""
-    parser = argparse.ArgumentParser(
-        prog="flow bench",
-        description="Time flow's Section 5 scheme on the Table 6 problem (tau = 0.1/N^2).")
-    parser.add_argument("--sizes", type=_sizes, default=SIZES, metavar="N,N,...",
-                        help="numbers of points (default: 64,256,1024,4096)")
-    parser.add_argument("--steps", type=_positive, default=None,
-                        help="steps per timed run (default: max(200, 2e7/N), at most 5 N^2)")
-    parser.add_argument("--repeat", type=_positive, default=3,
-                        help="timed runs per size, the best is reported (default: 3)")
-    parser.add_argument("--json", action="store_true",
-                        help="print one JSON list on stdout and nothing else")
-    parser.add_argument("--curves", type=_positive, default=None, metavar="C",
-                        help="time C curves of N points each against one curve of C*N points")
-    parser.add_argument("--end-to-end", action="store_true",
-                        help="whole flow run processes: fig4a with 353 and 2 snapshots, 1e6 "
-                             "points, the ellipse to an area error of 2e-4 and 1e-6")
-    parser.add_argument("--topology", action="store_true",
-                        help="the cost of the topology checks per step (two merging disks, "
-                             "2000 points)")
-    parser.add_argument("--c", action="store_true",
-                        help="also build bench/step.c with gcc -O3 -march=native, check it "
-                             "ends on the same polygon and time it")
-    args = parser.parse_args(argv)
+def run_bench(sizes: Sequence[int] = SIZES, steps: int | None = None, repeat: int = 3, *,
+              as_json: bool = False, curves: int | None = None, end_to_end: bool = False,
+              topology: bool = False, c: bool = False) -> int:
+    """``flow bench``: time the scheme on the Table 6 problem and print the table (or JSON).
 
+    Parameters
+    ----------
+    sizes : sequence of int
+        Numbers of points.
+    steps : int, optional
+        Steps per timed run (default: max(200, 2e7/N), at most 5 N^2).
+    repeat : int
+        Timed runs per size; the best is reported.
+    as_json : bool
+        Print one JSON list on stdout and nothing else.
+    curves : int, optional
+        Time this many curves of N points each against one curve of ``curves * N`` points.
+    end_to_end : bool
+        Whole ``flow run`` processes (:mod:`flow.bench_e2e`).
+    topology : bool
+        The cost of the topology checks per step.
+    c : bool
+        Also build ``bench/step.c``, check it ends on the same polygon and time it.
+
+    Returns
+    -------
+    int
+        0, or 1 when a benchmark could not run.
+    """
     def notify(text: str) -> None:
         print(f"flow bench: {text}", file=sys.stderr)
 
-    if args.end_to_end:
+    if end_to_end:
         from flow import bench_e2e
 
         figures = bench_e2e.run()
-        print(json.dumps(figures, indent=1) if args.json else bench_e2e.report(figures))
+        print(json.dumps(figures, indent=1) if as_json else bench_e2e.report(figures))
         return 0
-    if args.topology:
-        rows = run_topology_benchmark(repeat=args.repeat)
-        if args.json:
+    if topology:
+        rows = run_topology_benchmark(repeat=repeat)
+        if as_json:
             print(json.dumps(rows))
             return 0
         print(f"{'points':>6} {'tau':>24} {'steps':>6} {'step ns/pt':>11} {'checks ns/pt':>13} "
@@ -386,15 +369,15 @@ def main(argv: list[str] | None = None) -> int:
                       f"{100 * row['share']:>11.0f} %")
         return 0
     try:
-        if args.curves is not None:
-            rows = run_curves_benchmark(args.curves, args.sizes, args.steps, args.repeat)
+        if curves is not None:
+            rows = run_curves_benchmark(curves, tuple(sizes), steps, repeat)
         else:
-            rows = run_benchmark(args.sizes, args.steps, args.repeat, c=args.c, notify=notify)
+            rows = run_benchmark(tuple(sizes), steps, repeat, c=c, notify=notify)
     except FlowError as error:
         print(f"flow bench: {error}", file=sys.stderr)
         return 1
-    if args.curves is not None:
-        if args.json:
+    if curves is not None:
+        if as_json:
             print(json.dumps(rows))
         else:
             print(f"{'curves':>6} {'N':>6} {'steps':>8} {'ns/point/step':>14} "
@@ -404,13 +387,9 @@ def main(argv: list[str] | None = None) -> int:
                       f"{row['ns_per_point_step']:>14.1f} "
                       f"{row['one_curve_ns_per_point_step']:>17.1f} {row['ratio']:>6.2f}")
         return 0
-    if args.json:
+    if as_json:
         keys = ("N", "steps", "seconds", "ns_per_point_step", "c_ns_per_point_step", "ratio")
         print(json.dumps([{key: row[key] for key in keys if key in row} for row in rows]))
     else:
         print(_table(rows))
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -8,10 +8,12 @@ breakdown, 4 stopped at time.max_steps, 130 interrupted (SIGINT), 143 terminated
 from __future__ import annotations
 
 import argparse
+import os
 import signal
-import textwrap
 import sys
+import textwrap
 import traceback
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_FAILED, EXIT_MAX_STEPS = 0, 2, 3, 4
@@ -119,10 +121,129 @@ def _parser() -> argparse.ArgumentParser:
                        ("study", "run a parameter study on Dask"),
                        ("warm", "compile the time loops of the built-in laws (or of given "
                                 "cases) into the kernel cache")):
-        # These parse their own options (flow CMD --help shows them).
+        # Their options are parsed by _bench_parser, _study_parser, _warm_parser (flow CMD
+        # --help shows them).
         sub.add_parser(name, help=text, add_help=False).add_argument(
             "args", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     return parser
+
+
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse that raises CaseError instead of exiting (the CLI prints it in one line)."""
+
+    def error(self, message: str):
+        from flow.schema import case_error
+
+        raise case_error(self.prog, "", ..., f"{message} (see {self.prog} --help)")
+
+
+def _study_parser() -> argparse.ArgumentParser:
+    parser = _OneLineParser(
+        prog="flow study",
+        description="Run every combination of a study directory's sweep on Dask and write "
+                    "STUDY_DIR/output/results.csv, runs.csv and table.md.")
+    parser.add_argument("study", help="study directory (holding study.yaml) or study file")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="worker processes of the local cluster (default: one per core)")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="use an existing Dask cluster, e.g. tcp://127.0.0.1:8786")
+    parser.add_argument("--force", action="store_true",
+                        help="rerun every run, discarding earlier results")
+    parser.add_argument("--quiet", action="store_true", help="no progress lines")
+    return parser
+
+
+def study_command(argv: Sequence[str], should_stop: Callable[[], bool] | None = None) -> int:
+    """``flow study STUDY_DIR [--workers N] [--scheduler ADDRESS] [--force] [--quiet]``.
+
+    Returns :func:`flow.study.run_study`'s code; a bad option is a CaseError (one line).
+    """
+    args = _study_parser().parse_args(list(argv))
+    from flow.study import run_study
+
+    return run_study(args.study, workers=args.workers, scheduler=args.scheduler,
+                     force=args.force, quiet=args.quiet, should_stop=should_stop)
+
+
+def _sizes(text: str) -> tuple[int, ...]:
+    """``--sizes 64,256``: numbers of points of ``flow bench``."""
+    try:
+        sizes = tuple(int(part) for part in text.split(",") if part.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--sizes {text!r}: expected integers like "
+                                         "64,256,1024") from None
+    if not sizes or min(sizes) < 3:
+        raise argparse.ArgumentTypeError(f"--sizes {text!r}: every N must be >= 3")
+    return sizes
+
+
+def _positive(text: str) -> int:
+    """A count of ``flow bench`` (``--steps``, ``--repeat``, ``--curves``): an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be >= 1")
+    return value
+
+
+def _bench_parser() -> argparse.ArgumentParser:
+    from flow.bench import SIZES
+
+    parser = argparse.ArgumentParser(
+        prog="flow bench",
+        description="Time flow's Section 5 scheme on the Table 6 problem (tau = 0.1/N^2).")
+    parser.add_argument("--sizes", type=_sizes, default=SIZES, metavar="N,N,...",
+                        help="numbers of points (default: 64,256,1024,4096)")
+    parser.add_argument("--steps", type=_positive, default=None,
+                        help="steps per timed run (default: max(200, 2e7/N), at most 5 N^2)")
+    parser.add_argument("--repeat", type=_positive, default=3,
+                        help="timed runs per size, the best is reported (default: 3)")
+    parser.add_argument("--json", action="store_true",
+                        help="print one JSON list on stdout and nothing else")
+    parser.add_argument("--curves", type=_positive, default=None, metavar="C",
+                        help="time C curves of N points each against one curve of C*N points")
+    parser.add_argument("--end-to-end", action="store_true",
+                        help="whole flow run processes: fig4a with 353 and 2 snapshots, 1e6 "
+                             "points, the ellipse to an area error of 2e-4 and 1e-6")
+    parser.add_argument("--topology", action="store_true",
+                        help="the cost of the topology checks per step (two merging disks, "
+                             "2000 points)")
+    parser.add_argument("--c", action="store_true",
+                        help="also build bench/step.c with gcc -O3 -march=native, check it "
+                             "ends on the same polygon and time it")
+    return parser
+
+
+def bench_command(argv: Sequence[str]) -> int:
+    """``flow bench [--sizes N,N,...] [--json] ...``: :func:`flow.bench.run_bench`."""
+    args = _bench_parser().parse_args(list(argv))
+    from flow.bench import run_bench
+
+    return run_bench(args.sizes, args.steps, args.repeat, as_json=args.json, curves=args.curves,
+                     end_to_end=args.end_to_end, topology=args.topology, c=args.c)
+
+
+def _warm_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="flow warm",
+        description="Compile the time loops of the built-in laws (every law with each shape "
+                    "function), or of the given case or study directories, into the kernel "
+                    "cache, so that later runs load them instead of compiling.")
+    parser.add_argument("cases", nargs="*", help="case or study directories (default: the "
+                        "built-in laws)")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                        help="processes compiling at once (default: one per core)")
+    return parser
+
+
+def warm_command(argv: Sequence[str]) -> int:
+    """``flow warm [CASE_DIR ...] [--workers N]``: :func:`flow.warm.warm`."""
+    args = _warm_parser().parse_args(list(argv))
+    from flow.warm import warm
+
+    return warm(args.cases, args.workers)
 
 
 def _run(args, stop: _StopFlag) -> int:
@@ -196,8 +317,8 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``flow`` command; returns the exit code."""
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = _parser()
-    # `bench` and `study` parse their own options (argparse's REMAINDER would refuse a
-    # leading option such as `flow bench --json`).
+    # `bench`, `study` and `warm` have parsers of their own (argparse's REMAINDER would
+    # refuse a leading option such as `flow bench --json`).
     first = next((i for i, a in enumerate(argv) if not a.startswith("-")), None)
     if first is not None and argv[first] in ("bench", "study", "warm"):
         args = parser.parse_args(argv[: first + 1])
@@ -223,20 +344,16 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "new":
             return _new(args)
         if args.command == "bench":
-            from flow import bench
-
-            return bench.main(args.args)
+            return bench_command(args.args)
         if args.command == "warm":
-            from flow import warm
-
-            return warm.main(args.args)
+            return warm_command(args.args)
         if args.command == "study":
-            from flow import study
+            from flow.study import EXIT_STOPPED
 
             stop.install()
-            code = study.main(args.args, should_stop=stop)
+            code = study_command(args.args, should_stop=stop)
             # A stopped study exits as a stopped run: 130 for SIGINT, 143 for SIGTERM.
-            return EXIT_SIGNAL.get(stop.signal, code) if code == study.EXIT_STOPPED else code
+            return EXIT_SIGNAL.get(stop.signal, code) if code == EXIT_STOPPED else code
     except (FlowError, OSError) as err:
         if args.debug:
             traceback.print_exc()

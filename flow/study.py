@@ -94,9 +94,9 @@ from flow.study_execute import (  # noqa: F401 - the names of flow.study
     STOP_CLOSE_TIMEOUT,
     build_measures,
     execute_run,
-    main,
     parse_scheduler,
     probe_scheduler,
+    run_study,
 )
 from flow.study_results import (  # noqa: F401 - the names of flow.study
     derived_eoc,

@@ -1,6 +1,6 @@
 """Running a study on Dask: one task per run (:func:`execute_run`), the cluster, the waits.
 
-:func:`main` (``flow study``) runs every pending combination on a
+:func:`run_study` (``flow study``) runs every pending combination on a
 :class:`distributed.LocalCluster` or an existing scheduler, records each as it completes and
 writes the outputs (:mod:`flow.study_results`); every wait on the network or on Dask has a
 deadline and polls ``should_stop`` every :data:`POLL` seconds.
@@ -8,7 +8,6 @@ deadline and polls ``should_stop`` every :data:`POLL` seconds.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import json
 import os
@@ -18,7 +17,7 @@ import socket
 import struct
 import threading
 import time as _time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -116,29 +115,6 @@ def execute_run(document: dict, file: str, where: str, overrides: dict,
 
 # --------------------------------------------------------------------------------------------
 # The command
-
-
-class _ArgumentParser(argparse.ArgumentParser):
-    """argparse that raises CaseError instead of exiting (the CLI prints it in one line)."""
-
-    def error(self, message: str):  # noqa: D102 - argparse API
-        raise case_error("flow study", "", ..., f"{message} (see flow study --help)")
-
-
-def _parser() -> argparse.ArgumentParser:
-    parser = _ArgumentParser(
-        prog="flow study",
-        description="Run every combination of a study directory's sweep on Dask and write "
-                    "STUDY_DIR/output/results.csv, runs.csv and table.md.")
-    parser.add_argument("study", help="study directory (holding study.yaml) or study file")
-    parser.add_argument("--workers", type=int, default=None,
-                        help="worker processes of the local cluster (default: one per core)")
-    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                        help="use an existing Dask cluster, e.g. tcp://127.0.0.1:8786")
-    parser.add_argument("--force", action="store_true",
-                        help="rerun every run, discarding earlier results")
-    parser.add_argument("--quiet", action="store_true", help="no progress lines")
-    return parser
 
 
 def _priority(study: Study, run: Run) -> int:
@@ -329,16 +305,17 @@ def _handshake(host: str, port: int, deadline: float) -> tuple[bytes | None, byt
         return head, _receive(sock, size, deadline)
 
 
-def _client(args, pending: int, should_stop: Callable[[], bool] | None):
-    """A Dask client on ``--scheduler`` or on a new LocalCluster: ``(client, cluster)``.
+def _client(scheduler: str | None, workers: int | None, pending: int,
+            should_stop: Callable[[], bool] | None):
+    """A Dask client on ``scheduler`` or on a new LocalCluster: ``(client, cluster)``.
 
     Every wait has a deadline (:data:`CONNECT_TIMEOUT`, :data:`STARTUP_TIMEOUT`) and honours
     ``should_stop`` (raising :class:`_Stopped`).
     """
     from distributed import Client, LocalCluster
 
-    if args.scheduler is not None:
-        host, port = parse_scheduler(args.scheduler)
+    if scheduler is not None:
+        host, port = parse_scheduler(scheduler)
         address = f"tcp://[{host}]:{port}" if ":" in host else f"tcp://{host}:{port}"
         _wait(lambda: probe_scheduler(host, port), CONNECT_TIMEOUT + 1, should_stop,
               "connecting to the scheduler")
@@ -351,7 +328,7 @@ def _client(args, pending: int, should_stop: Callable[[], bool] | None):
             raise _scheduler_error(address, f"cannot connect to the Dask scheduler: {reason} "
                                             f"(within {2 * CONNECT_TIMEOUT:g} s)") from None
         return client, None
-    workers = max(1, min(args.workers or os.cpu_count() or 1, pending))
+    workers = max(1, min(workers or os.cpu_count() or 1, pending))
     local = _LocalCluster()
     try:
         # No workers yet: the scheduler starts in a fraction of a second; the workers are
@@ -452,8 +429,25 @@ def _worker_count(client, local: _LocalCluster | None,
     return int(info.get("n_workers", len(info.get("workers", ()))))
 
 
-def main(argv: Sequence[str], should_stop: Callable[[], bool] | None = None) -> int:
-    """``flow study STUDY_DIR [--workers N] [--scheduler ADDRESS] [--force] [--quiet]``.
+def run_study(path: str | Path, *, workers: int | None = None, scheduler: str | None = None,
+              force: bool = False, quiet: bool = False,
+              should_stop: Callable[[], bool] | None = None) -> int:
+    """Run the pending runs of a study directory (``flow study``) and write its outputs.
+
+    Parameters
+    ----------
+    path : str or Path
+        The study directory (holding ``study.yaml``) or the study file.
+    workers : int, optional
+        Worker processes of the local cluster (default: one per core, at most one per run).
+    scheduler : str, optional
+        ``tcp://HOST:PORT`` of an existing Dask scheduler, instead of a local cluster.
+    force : bool
+        Rerun every run, discarding earlier results.
+    quiet : bool
+        No progress lines.
+    should_stop : callable, optional
+        Polled at every wait; True cancels the pending runs (the completed ones are kept).
 
     Returns
     -------
@@ -466,19 +460,18 @@ def main(argv: Sequence[str], should_stop: Callable[[], bool] | None = None) -> 
     CaseError
         A bad study file or bad arguments, before any run starts (the CLI exits 2).
     """
-    args = _parser().parse_args(list(argv))
-    if args.workers is not None and args.workers < 1:
-        raise case_error("flow study", "--workers", args.workers, "must be >= 1")
-    if args.workers is not None and args.scheduler is not None:
-        raise case_error("flow study", "--workers", args.workers,
+    if workers is not None and workers < 1:
+        raise case_error("flow study", "--workers", workers, "must be >= 1")
+    if workers is not None and scheduler is not None:
+        raise case_error("flow study", "--workers", workers,
                         "applies to the local cluster only; the --scheduler's cluster has its "
                         "own workers")
-    if args.scheduler is not None:
-        parse_scheduler(args.scheduler)  # a malformed address is refused before any work
+    if scheduler is not None:
+        parse_scheduler(scheduler)  # a malformed address is refused before any work
     wall0 = _time.perf_counter()
-    study = load_study(args.study)
-    say = (lambda text: None) if args.quiet else (lambda text: print(text, flush=True))
-    previous = {} if args.force else read_previous(study)
+    study = load_study(path)
+    say = (lambda text: None) if quiet else (lambda text: print(text, flush=True))
+    previous = {} if force else read_previous(study)
     records = [previous.get(run.key) or Record(run) for run in study.runs]
     out = study.output_dir
     out.mkdir(parents=True, exist_ok=True)
@@ -494,7 +487,8 @@ def main(argv: Sequence[str], should_stop: Callable[[], bool] | None = None) -> 
             f"(use --force to rerun them)")
     stopped = False
     if pending:
-        stopped = _execute(study, args, records, pending, skipped, say, should_stop)
+        stopped = _execute(study, scheduler, workers, records, pending, skipped, say,
+                           should_stop)
     finished = sum(r.status == "finished" for r in records)
     failed = sum(r.status == "failed" for r in records)
     state = "stopped" if stopped else "done"
@@ -507,8 +501,9 @@ def main(argv: Sequence[str], should_stop: Callable[[], bool] | None = None) -> 
     return EXIT_FAILED if failed else EXIT_OK
 
 
-def _execute(study: Study, args, records: list[Record], pending: list[Record], done: int,
-             say: Callable[[str], None], should_stop: Callable[[], bool] | None) -> bool:
+def _execute(study: Study, scheduler: str | None, workers: int | None, records: list[Record],
+             pending: list[Record], done: int, say: Callable[[str], None],
+             should_stop: Callable[[], bool] | None) -> bool:
     """Submit the pending runs, record them as they complete; True if stopped.
 
     Every wait on Dask has a deadline: connecting and starting (:func:`_client`), fetching a
@@ -523,7 +518,7 @@ def _execute(study: Study, args, records: list[Record], pending: list[Record], d
         return True
 
     try:
-        client, cluster = _client(args, len(pending), should_stop)
+        client, cluster = _client(scheduler, workers, len(pending), should_stop)
     except _Stopped:
         return stop(" before the cluster was ready")
     stopped = False

@@ -9,7 +9,6 @@ directories, it compiles exactly the kernels those cases run.
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import time
@@ -125,23 +124,26 @@ def _case_jobs(paths: Sequence[str]) -> list[tuple[str, dict]]:
     return jobs
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``flow warm [CASE_DIR ...]``: compile kernels into the cache; prints one line each."""
-    parser = argparse.ArgumentParser(
-        prog="flow warm",
-        description="Compile the time loops of the built-in laws (every law with each shape "
-                    "function), or of the given case or study directories, into the kernel "
-                    "cache, so that later runs load them instead of compiling.")
-    parser.add_argument("cases", nargs="*", help="case or study directories (default: the "
-                        "built-in laws)")
-    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
-                        help="processes compiling at once (default: one per core)")
-    args = parser.parse_args(argv)
+def warm(cases: Sequence[str] = (), workers: int | None = None) -> int:
+    """``flow warm [CASE_DIR ...]``: compile kernels into the cache; prints one line each.
+
+    Parameters
+    ----------
+    cases : sequence of str
+        Case or study directories (default: the built-in laws with each shape function).
+    workers : int, optional
+        Processes compiling at once (default: one per core).
+
+    Returns
+    -------
+    int
+        0 every kernel compiled, 2 a case could not be built or a kernel failed.
+    """
     from flow.errors import FlowError
 
     try:
-        if args.cases:
-            jobs = [(_warm_case, job) for job in _case_jobs(args.cases)]
+        if cases:
+            jobs = [(_warm_case, job) for job in _case_jobs(cases)]
         else:
             jobs = [(_warm_builtin, (law, shape)) for law in BUILTIN_LAWS
                     for shape in BUILTIN_SHAPES]
@@ -150,7 +152,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     started = time.perf_counter()
     failed = 0
-    with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
+    with ProcessPoolExecutor(max_workers=max(1, workers or os.cpu_count() or 1)) as pool:
         futures = [pool.submit(function, *arguments) for function, arguments in jobs]
         for future in as_completed(futures):
             try:
@@ -160,7 +162,3 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f"flow warm: {error}", file=sys.stderr, flush=True)
     print(f"{len(jobs) - failed} kernels ready in {time.perf_counter() - started:.1f} s")
     return 2 if failed else 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

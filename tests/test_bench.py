@@ -13,7 +13,7 @@ from flow.errors import FlowError
 
 
 def test_json_output_is_one_list_with_positive_numbers(capsys):
-    assert bench.main(["--sizes", "64", "--steps", "200", "--json", "--repeat", "1"]) == 0
+    assert bench.run_bench((64,), steps=200, repeat=1, as_json=True) == 0
     out = capsys.readouterr().out
     rows = json.loads(out)
     assert isinstance(rows, list) and len(rows) == 1
@@ -25,7 +25,7 @@ def test_json_output_is_one_list_with_positive_numbers(capsys):
 
 def test_too_many_steps_is_an_error_not_a_timing(capsys):
     # tau = 0.1/N^2 reaches the extinction time T = 1 after 10 N^2 steps.
-    assert bench.main(["--sizes", "16", "--steps", "5000", "--json"]) == 1
+    assert bench.run_bench((16,), steps=5000, as_json=True) == 1
     captured = capsys.readouterr()
     assert captured.out == ""
     assert "use fewer steps" in captured.err

@@ -707,7 +707,7 @@ def test_studies_over_the_run_bound_are_refused_before_work(tmp_path, base, name
     with peak_memory(30_000_000), pytest.raises(CaseError, match=r"study.yaml: sweep: " + message
                                                 + r": at most 1000 runs in one study \(split "
                                                 r"it, or sweep fewer values\)$"):
-        study.main([str(tmp_path), "--workers", "1"])
+        study.run_study(str(tmp_path), workers=1)
     assert not (tmp_path / "output").exists()
 
 
@@ -780,9 +780,9 @@ def test_a_stop_is_honoured_while_dask_starts(tmp_path, base, monkeypatch):
     monkeypatch.setattr(distributed, "LocalCluster", _BlockingCluster)
     write_study(tmp_path, base)
     try:
-        code = study.main([str(tmp_path), "--workers", "1", "--quiet"],
-                          should_stop=_BlockingCluster.started.is_set)
-        assert not _BlockingCluster.finished  # main returned while Dask was still starting
+        code = study.run_study(str(tmp_path), workers=1, quiet=True,
+                               should_stop=_BlockingCluster.started.is_set)
+        assert not _BlockingCluster.finished  # it returned while Dask was still starting
     finally:
         _BlockingCluster.release.set()
     assert code == study.EXIT_STOPPED
@@ -836,7 +836,7 @@ def test_bad_scheduler_addresses_are_refused_before_any_work(tmp_path, base, add
     with pytest.raises(CaseError, match=r"^flow study: --scheduler = '.*': must be "
                                         r"tcp://HOST:PORT \(e.g. tcp://127.0.0.1:8786\), the "
                                         r"address of a Dask scheduler" + rule) as info:
-        study.main([str(tmp_path), "--scheduler", address])
+        study.run_study(str(tmp_path), scheduler=address)
     one_line(info.value)
     assert not (tmp_path / "output").exists()
 
@@ -930,8 +930,8 @@ def test_a_stop_is_honoured_while_connecting_to_a_silent_scheduler(tmp_path, bas
         def should_stop() -> bool:
             calls.append(time.monotonic())
             return len(calls) > 5  # a few polls into the wait
-        code = study.main([str(tmp_path), "--scheduler", f"tcp://127.0.0.1:{port}", "--quiet"],
-                          should_stop=should_stop)
+        code = study.run_study(str(tmp_path), scheduler=f"tcp://127.0.0.1:{port}",
+                               quiet=True, should_stop=should_stop)
     assert code == study.EXIT_STOPPED  # stopped, not timed out (a CaseError)
 
 
@@ -991,7 +991,8 @@ def test_waits_on_an_external_scheduler_have_deadlines(tmp_path, base, monkeypat
             message = (r"^flow study: lost the connection to the Dask scheduler( for 2 s)? "
                        r"\(client \w+\); completed runs are kept, rerun to resume$")
         with pytest.raises(FlowError, match=message):
-            study.main([str(tmp_path), "--scheduler", f"tcp://127.0.0.1:{port}", "--quiet"])
+            study.run_study(str(tmp_path), scheduler=f"tcp://127.0.0.1:{port}",
+                            quiet=True)
     finally:
         scheduler.terminate()
         try:

@@ -6,11 +6,11 @@ import math
 from types import SimpleNamespace
 
 import numpy as np
+import published
 import pytest
 from scipy.spatial.distance import directed_hausdorff as scipy_directed
 
 from flow import exact, measures
-import published
 
 
 def snapshot(t: float, x=None, length: float = 0.0, area: float = 0.0):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import published
 import pytest
 
 from flow import exact
@@ -17,7 +18,6 @@ from flow.geometry import compute_area, compute_edge_lengths, compute_length
 from flow.laws import affine, anisotropic, curvature
 from flow.solver import TimeControl, evolve
 from flow.tangential import Tangential, curvature_adjusted
-import published
 
 NONE = Tangential("none")
 

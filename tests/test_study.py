@@ -13,12 +13,13 @@ import sys
 import time
 from pathlib import Path
 
+import published
 import pytest
 import yaml
 
 from flow import study
+from flow.cli import study_command
 from flow.errors import CaseError
-import published
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = ROOT / "cases"
@@ -67,7 +68,7 @@ def check_published(results: list[dict], keys) -> None:
 
 def test_small_eoc_study_on_a_local_cluster_then_rerun_skips(tmp_path, capsys):
     directory = eoc_study(tmp_path / "eoc", [16, 32], [0, 0.1])
-    assert study.main([str(directory), "--workers", "2"]) == 0
+    assert study.run_study(str(directory), workers=2) == 0
     out = directory / "output"
     runs = read_rows(out / "runs.csv")
     assert [r["status"] for r in runs] == ["finished"] * 4
@@ -92,7 +93,7 @@ def test_small_eoc_study_on_a_local_cluster_then_rerun_skips(tmp_path, capsys):
     # A rerun finds every run done: nothing is submitted and the files stay as they are.
     before = {name: (out / name).read_bytes() for name in ("results.csv", "runs.csv")}
     started = time.perf_counter()
-    assert study.main([str(directory)]) == 0
+    assert study.run_study(str(directory)) == 0
     assert time.perf_counter() - started < 5.0  # no cluster was started
     assert "4 of 4 runs already done, skipped" in capsys.readouterr().out
     assert {name: (out / name).read_bytes() for name in before} == before
@@ -132,7 +133,7 @@ def test_same_study_on_a_separately_started_scheduler(tmp_path):
                 start([*dask_command("worker"), address, "--nthreads", "1", "--no-dashboard",
                        "--name", f"w{i}"], f"worker{i}.log")
             directory = eoc_study(tmp_path / "eoc", [16], [0, 0.1])
-            assert study.main([str(directory), "--scheduler", address, "--quiet"]) == 0
+            assert study.run_study(str(directory), scheduler=address, quiet=True) == 0
             results = read_rows(directory / "output" / "results.csv")
             assert len(results) == 2 * 9
             check_published(results, [(0.0, 16), (0.1, 16)])
@@ -157,7 +158,7 @@ def test_failing_combinations_are_recorded_and_the_others_finish(tmp_path, capsy
         "table": [{"layout": "grid", "rows": "curve.points", "columns": "measure",
                    "where": {"time.step": "0.1 * N**-2"}, "measures": ["E_p1_q1"]}],
     })
-    assert study.main([str(directory), "--workers", "2"]) == study.EXIT_FAILED
+    assert study.run_study(str(directory), workers=2) == study.EXIT_FAILED
     runs = {(r["curve.points"], r["time.step"]): r for r in read_rows(directory / "output"
                                                                        / "runs.csv")}
     assert runs[("16", "0.1 * N**-2")]["status"] == "finished"
@@ -173,7 +174,7 @@ def test_failing_combinations_are_recorded_and_the_others_finish(tmp_path, capsy
     capsys.readouterr()
 
     # A rerun retries the failed runs only.
-    assert study.main([str(directory), "--workers", "1"]) == study.EXIT_FAILED
+    assert study.run_study(str(directory), workers=1) == study.EXIT_FAILED
     out = capsys.readouterr().out
     assert "1 of 4 runs already done, skipped" in out
     assert "3 failed, 1 skipped" in out
@@ -181,8 +182,8 @@ def test_failing_combinations_are_recorded_and_the_others_finish(tmp_path, capsy
 
 def test_stop_cancels_pending_runs_and_keeps_the_study_resumable(tmp_path):
     directory = eoc_study(tmp_path / "eoc", [16, 32], [0])
-    assert study.main([str(directory), "--workers", "1", "--quiet"],
-                      should_stop=lambda: True) == study.EXIT_STOPPED
+    assert study.run_study(str(directory), workers=1, quiet=True,
+                           should_stop=lambda: True) == study.EXIT_STOPPED
     assert read_rows(directory / "output" / "runs.csv") == []
     assert "0 of 2 runs done" in (directory / "output" / "table.md").read_text()
 
@@ -230,7 +231,7 @@ def test_bad_study_files_are_refused_before_any_run(tmp_path, base, change, mess
     base.update(change)
     write_study(tmp_path, base)
     with pytest.raises(CaseError, match=message):
-        study.main([str(tmp_path), "--workers", "1"])
+        study.run_study(str(tmp_path), workers=1)
     assert not (tmp_path / "output").exists()
 
 
@@ -242,7 +243,7 @@ def test_bad_study_files_are_refused_before_any_run(tmp_path, base, change, mess
 def test_bad_arguments(tmp_path, base, argv, message):
     write_study(tmp_path, base)
     with pytest.raises(CaseError, match=message):
-        study.main([str(tmp_path), *argv])
+        study_command([str(tmp_path), *argv])
 
 
 def test_a_changed_study_refuses_old_results_unless_forced(tmp_path, base):
@@ -252,7 +253,7 @@ def test_a_changed_study_refuses_old_results_unless_forced(tmp_path, base):
     (output / "runs.csv").write_text("curve.points,status,message,steps,wall_time\n")
     (output / "study.json").write_text('{"fingerprint": "something-else"}')
     with pytest.raises(CaseError, match="holds results of a different study"):
-        study.main([str(tmp_path)])
+        study.run_study(str(tmp_path))
 
 
 def test_repository_studies_are_valid():
