@@ -89,6 +89,8 @@ def _only(selector: str, *values: str) -> tuple[str, tuple[str, ...]]:
     return (selector, values)
 
 
+#: Every key of a case file, by section: its kind, default, rule and where it applies
+#: (:class:`Key`); the case-file reference of the docs is generated from it.
 SCHEMA: dict[str, dict[str, Key]] = {
     "curve": {
         "type": Key("choice", "ellipse", "initial curve", choices=CURVE_TYPES),
@@ -276,6 +278,7 @@ ENDS: dict[str, Key] = {
                  applies=_only("condition", "slide")),
 }
 
+#: The keys outside the sections, and the sections.
 TOP_LEVEL = {"name": Key("text", None, "a title"), "description": Key("text", None, "notes")}
 SECTIONS = tuple(SCHEMA)
 
