@@ -28,7 +28,10 @@ import hashlib
 import math
 import os
 import re
+import secrets
+import shutil
 import sys
+import threading
 import time as _time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -120,8 +123,51 @@ def _is_flow_output(directory: Path) -> bool:
     return record.get("marker") == MARKER and isinstance(record.get("case"), dict)
 
 
+#: Where ``--force`` moves the files of the run it replaces (a hidden directory of the output).
+REPLACED = re.compile(r"\.flow-replaced-[0-9a-f]{8}")
+_DISCARDS: list[threading.Thread] = []
+
+
+def _is_replaced(path: Path) -> bool:
+    """A directory of a replaced run's files (left if a kill came before they were deleted)."""
+    return (REPLACED.fullmatch(path.name) is not None and path.is_dir()
+            and not path.is_symlink() and not _foreign_files(path))
+
+
 def _foreign_files(directory: Path) -> list[str]:
-    return sorted(p.name for p in directory.iterdir() if not OUTPUT_FILES.fullmatch(p.name))
+    return sorted(p.name for p in directory.iterdir()
+                  if not (OUTPUT_FILES.fullmatch(p.name) or _is_replaced(p)))
+
+
+def _discard(directory: Path, paths: Sequence[Path]) -> None:
+    """Delete a replaced run's files (flow's own): moved aside at once, deleted by a thread.
+
+    Deleting costs up to half a millisecond a file on some file systems (0.3 s for the 700
+    files of fig4a here); the new run need not wait for it. :func:`_wait_for_discards` joins
+    the thread before the run lets go of its output; a kill before that leaves the hidden
+    directory, which the next ``--force`` deletes.
+    """
+    trash = directory / f".flow-replaced-{secrets.token_hex(4)}"
+    try:
+        trash.mkdir()
+        for path in paths:
+            path.rename(trash / path.name)
+    except OSError:
+        for path in [*paths, trash]:  # moving failed: delete them here, as before
+            if path.is_dir() and not path.is_symlink():
+                shutil.rmtree(path)
+            else:
+                path.unlink(missing_ok=True)
+        return
+    thread = threading.Thread(target=shutil.rmtree, args=(trash,), kwargs={"ignore_errors": True},
+                              name="flow-discard", daemon=True)
+    thread.start()
+    _DISCARDS.append(thread)
+
+
+def _wait_for_discards() -> None:
+    while _DISCARDS:
+        _DISCARDS.pop().join()
 
 
 class OutputLock:
@@ -206,8 +252,7 @@ def prepare_output(directory: Path, *, force: bool, resume: bool, where: str) ->
             raise CaseError(where, "output", str(directory),
                             f"holds files flow did not write ({shown}): refusing to replace "
                             "it even with --force; move them or choose another --output")
-        for path in present:  # only flow's own files: the lock file stays (we hold it)
-            path.unlink()
+        _discard(directory, present)  # only flow's own files: the lock file stays (we hold it)
     directory.mkdir(parents=True, exist_ok=True)
     return False
 
@@ -620,6 +665,7 @@ def run_case(
         raise
     finally:
         progress.close()
+        _wait_for_discards()
         if lock is not None:
             lock.release()
     values: dict = {}

@@ -84,6 +84,42 @@ def test_force_replaces_a_flow_output(tmp_path):
     assert json.loads((out / "run.json").read_text())["status"] == "finished"
 
 
+def test_force_deletes_the_replaced_run_and_leaves_no_trace(tmp_path):
+    # The replaced files are moved aside and deleted by a thread while the new run computes.
+    case = make(tmp_path / "c")
+    out = tmp_path / "out"
+    assert flow("run", case, "--output", out, "--quiet", cwd=tmp_path).returncode == 0
+    before = sorted(p.name for p in out.iterdir())
+    shorter = flow("run", case, "--output", out, "--force", "--quiet", "--set", "time.end=0.005",
+                   cwd=tmp_path)
+    assert shorter.returncode == 0, shorter.stderr
+    after = sorted(p.name for p in out.iterdir())
+    assert "curve_000004.vtp" in before and "curve_000004.vtp" not in after
+    assert not [name for name in after if name.startswith(".flow-replaced")]
+    assert set(after) < set(before) | {".flow.lock"}
+
+
+def test_force_deletes_what_a_killed_replacement_left_but_no_lookalike(tmp_path):
+    case = make(tmp_path / "c")
+    out = tmp_path / "out"
+    assert flow("run", case, "--output", out, "--quiet", cwd=tmp_path).returncode == 0
+    left = out / ".flow-replaced-0123abcd"  # a kill came before the thread deleted it
+    left.mkdir()
+    for name in ("curve_000000.vtp", "curve.pvd", "run.json", "history.csv"):
+        shutil.copy(out / name, left / name)
+    done = flow("run", case, "--output", out, "--force", "--quiet", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert not left.exists()
+    lookalike = out / ".flow-replaced-4567cdef"
+    lookalike.mkdir()
+    (lookalike / "thesis.tex").write_text("mine")
+    done = flow("run", case, "--output", out, "--force", "--quiet", cwd=tmp_path)
+    assert done.returncode == 2
+    assert "holds files flow did not write (.flow-replaced-4567cdef)" in done.stderr
+    assert (lookalike / "thesis.tex").read_text() == "mine"
+    assert (out / "curve.pvd").exists()  # nothing was deleted
+
+
 def test_a_second_run_on_the_same_output_fails_at_once_and_touches_nothing(tmp_path):
     case = make(tmp_path / "c", "curve: {type: circle, radius: 10, points: 200}\n"
                 "time: {end: 5, step: 1.0e-6}\noutput: {every: 0.005}\n")
