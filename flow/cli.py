@@ -8,6 +8,7 @@ breakdown, 4 stopped at time.max_steps, 130 interrupted (SIGINT), 143 terminated
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import signal
 import sys
@@ -213,12 +214,30 @@ def _bench_parser() -> argparse.ArgumentParser:
     parser.add_argument("--c", action="store_true",
                         help="also build bench/step.c with gcc -O3 -march=native, check it "
                              "ends on the same polygon and time it")
+    parser.add_argument("--snapshots", action="store_true",
+                        help="the cost of writing one snapshot file (N = 100, 1e4, 1e6, each "
+                             "compression; --vtk adds VTK's own writer)")
+    parser.add_argument("--vtk", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--contacts", action="store_true",
+                        help="the contact search, reconnection and resampling primitives of "
+                             "flow.topology (2000 and 1e5 points; no --json)")
     return parser
 
 
 def bench_command(argv: Sequence[str]) -> int:
     """``flow bench [--sizes N,N,...] [--json] ...``: :func:`flow.bench.run_bench`."""
     args = _bench_parser().parse_args(list(argv))
+    if args.snapshots:
+        from flow.io.bench import DEFAULT_SIZES, VARIANTS, bench_snapshots, format_table
+
+        rows = bench_snapshots(DEFAULT_SIZES, VARIANTS, budget=1.0, vtk=args.vtk)
+        print(json.dumps(rows, indent=1) if args.json else format_table(rows))
+        return EXIT_OK
+    if args.contacts:
+        from flow.topology import bench
+
+        bench()  # prints its table
+        return EXIT_OK
     from flow.bench import run_bench
 
     return run_bench(args.sizes, args.steps, args.repeat, as_json=args.json, curves=args.curves,

@@ -1747,16 +1747,3 @@ def bench(sizes=((2000, 2), (100_000, 50)), repeat: int = 5) -> list[tuple[int, 
     print(f"resample       M = {x.shape[0]:7d}  -> {2 * x.shape[0]} points: "
           f"{t_resample * 1e6:.0f} us = {t_resample / x.shape[0] * 1e9:.0f} ns/point")
     return rows
-
-
-def main(argv: list[str] | None = None) -> int:
-    args = sys.argv[1:] if argv is None else argv
-    if args != ["--bench"]:
-        print("usage: python -m flow.topology --bench", file=sys.stderr)
-        return 2
-    bench()
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

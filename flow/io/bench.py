@@ -1,4 +1,4 @@
-"""Benchmark of snapshot writing: ``python -m flow.io.bench [--sizes 100 10000 1000000] [--vtk]``.
+"""Benchmark of snapshot writing: ``flow bench --snapshots [--vtk] [--json]``.
 
 Prints, per number of points N and compression, the wall time of one snapshot file
 (:func:`flow.io.vtp.write_vtp`), of one :meth:`flow.io.SeriesWriter.write` (temporary file,
@@ -14,10 +14,7 @@ polyline cell with six cell arrays, and a dozen field scalars.
 
 from __future__ import annotations
 
-import argparse
-import json
 import statistics
-import sys
 import tempfile
 import time
 from collections.abc import Callable, Sequence
@@ -29,7 +26,7 @@ import numpy as np
 from flow.io.series import SeriesWriter, curve_lines
 from flow.io.vtp import write_vtp
 
-__all__ = ["bench_snapshots", "main", "snapshot_arrays"]
+__all__ = ["bench_snapshots", "format_table", "snapshot_arrays"]
 
 DEFAULT_SIZES = (100, 10_000, 1_000_000)
 #: (label, compression, level) measured by default: zlib at its default level (6) and at 1.
@@ -219,7 +216,7 @@ def _measure(
     return rows
 
 
-def _table(rows: list[dict[str, Any]]) -> str:
+def format_table(rows: list[dict[str, Any]]) -> str:
     lines = [(f"{'N':>9} {'writer':>6} {'compression':>11} {'file ms':>10} {'series ms':>10} "
               f"{'MB':>9} {'MB/s':>7}")]
     for r in rows:
@@ -227,25 +224,3 @@ def _table(rows: list[dict[str, Any]]) -> str:
         lines.append(f"{r['n']:>9} {r['writer']:>6} {r['compression']:>11} {r['file_ms']:10.3f} "
                      f"{series} {r['bytes'] / 1e6:9.3f} {r['mb_per_s']:7.0f}")
     return "\n".join(lines)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Command line: print the table (or JSON) of :func:`bench_snapshots`."""
-    parser = argparse.ArgumentParser(prog="python -m flow.io.bench", description=__doc__.split(
-        "\n")[0])
-    parser.add_argument("--sizes", type=int, nargs="+", default=list(DEFAULT_SIZES))
-    parser.add_argument("--compressions", nargs="+", choices=[v[0] for v in VARIANTS],
-                        default=[v[0] for v in VARIANTS])
-    parser.add_argument("--budget", type=float, default=1.0,
-                        help="seconds of repetitions per measurement (default 1)")
-    parser.add_argument("--vtk", action="store_true", help="also time VTK's writer")
-    parser.add_argument("--json", action="store_true", help="print JSON rows")
-    args = parser.parse_args(argv)
-    variants = [v for v in VARIANTS if v[0] in args.compressions]
-    rows = bench_snapshots(args.sizes, variants, budget=args.budget, vtk=args.vtk)
-    print(json.dumps(rows, indent=1) if args.json else _table(rows))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
