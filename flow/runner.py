@@ -630,7 +630,7 @@ def run_case(
                         on_output=on_output, sample_times=sample_times, on_sample=on_sample,
                         on_event=files.event if files is not None else None, should_stop=stop,
                         start=start,
-                        start_written=plan is None or plan.keep_until >= plan.start.t,
+                        start_written=plan is None or plan.start_written,
                         area0=plan.start.curve_data["area0"] if start else None,
                         length0=plan.start.curve_data["length0"] if start else None,
                         poll_steps=poll_steps, turning=_turning(case, start),
@@ -737,6 +737,12 @@ class _ResumePlan:
     record: dict
     keep_until: float
     done: str | None = None
+
+    @property
+    def start_written(self) -> bool:
+        """Whether the start's snapshot stays in the output (False: an out-of-cadence state
+        that the resume drops, written again if the run ends there)."""
+        return self.keep_until >= self.start.t
 
 
 def _is_cadence_snapshot(case: Case, t: float, step: int, index: int) -> bool:
