@@ -358,19 +358,12 @@ def _tables(check: Checker, value: Any, axes: dict, chosen: dict,
         return []
     if not isinstance(value, list):
         raise check.error("table", value, "must be a list of tables")
-    names = set()
-    if "errors" in chosen:
-        names |= set(measures.ERROR_NAMES)
-    if "eoc" in chosen:
-        names |= set(measures.EOC_NAMES)
-    if "discrepancy" in chosen:
-        names |= set(measures.DISCREPANCY_NAMES)
-    if "defects" in chosen:
-        names |= set(measures.DEFECT_NAMES)
-    if "distance" in chosen:
-        names |= set(measures.DISTANCE_NAMES)
-        if "eoc" in chosen:
-            names |= set(measures.DISTANCE_EOC_NAMES)
+    produced = {"errors": measures.ERROR_NAMES, "eoc": measures.EOC_NAMES,
+                "discrepancy": measures.DISCREPANCY_NAMES, "defects": measures.DEFECT_NAMES,
+                "distance": measures.DISTANCE_NAMES}
+    names = {name for measure in chosen if measure in produced for name in produced[measure]}
+    if "distance" in chosen and "eoc" in chosen:
+        names |= set(measures.DISTANCE_EOC_NAMES)
     cells = {name: {format_cell(v) for v in values} for name, values in axes.items()}
     tables = []
     for i, spec in enumerate(value):
