@@ -271,7 +271,8 @@ def run_topology_benchmark(points: int = 2000, steps: int = 300, repeat: int = 3
         return best
 
     warm = TimeControl(step=spacing / 8, vanish_area_ratio=0.0, end=0.26)
-    evolve(state(), law, tangential, warm, topology=on, check_intersections=False)  # compile
+    for topology in (on, TopologyControl()):  # compile (or load) both loops before timing
+        evolve(state(), law, tangential, warm, topology=topology, check_intersections=False)
     rows = []
     for factor in cfl:
         control = TimeControl(step=spacing / factor, vanish_area_ratio=0.0)

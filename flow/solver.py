@@ -103,7 +103,7 @@ class TopologyControl:
     spacing: float | None = None
     tolerance: float = 0.1
     arc_factor: float = 2.0
-    skin: float = 0.25
+    skin: float = 4.0
 
     @property
     def enabled(self) -> bool:

@@ -125,7 +125,7 @@ BoolArray = npt.NDArray[np.bool_]
 # Defaults (the one source; the case schema should read them from here).
 DEFAULT_DISTANCE = 0.5
 DEFAULT_ARC_FACTOR = 2.0
-DEFAULT_SKIN = 0.25
+DEFAULT_SKIN = 4.0
 DEFAULT_MIN_POINTS = 4
 DEFAULT_TOLERANCE = 0.1
 # resample() refines a curve with an edge longer than this many spacings, whatever its count.
@@ -139,6 +139,18 @@ GRID_CELL_FACTOR = 1.5
 GRID_TABLE_FACTOR = 4
 # Listed pairs per point that the contact list of track_contacts() can hold.
 LIST_FACTOR = 4
+# track_contacts() does not list the pairs of one curve that are at most its window W of
+# edges apart along it (the neighbours a few edges away, always close): every call tests
+# them only where a vertex turns by more than LOCAL_TURN / W, which one must for two of
+# them to be in contact (_local_turn). W is chosen per curve when the list is made, as
+# large as the curve's sharpest vertex allows with room LOCAL_MARGIN to turn more, at
+# most LOCAL_WINDOW_MAX; below LOCAL_WINDOW_MIN the curve is listed whole (W = 0).
+LOCAL_TURN = math.pi / 3
+LOCAL_WINDOW_MAX, LOCAL_WINDOW_MIN = 32, 4
+LOCAL_MARGIN = 0.7
+# The list is made from runs of CHUNK consecutive edges (one grid entry each), so that a
+# pair of runs whose edges are all within a window is skipped at once.
+CHUNK = 8
 
 # Event kinds returned by reconnect(); EVENT_NAMES[kind] is the word of events.csv.
 EVENT_VANISH, EVENT_SPLIT, EVENT_MERGE, EVENT_CUT, EVENT_RECONNECT = 0, 1, 2, 3, 4
@@ -152,13 +164,13 @@ LS_CALLS, LS_PLAIN, LS_BACKOFF = 7, 8, 9
 # list (at most LIST_BACKOFF_MAX), back to LIST_BACKOFF after a list that lived long:
 # making a list costs about three searches.
 LIST_MIN_LIFE, LIST_BACKOFF, LIST_BACKOFF_MAX = 4, 8, 1024
-LP_DISTANCE, LP_SKIN, LP_REACH = range(3)
+LP_DISTANCE, LP_SKIN, LP_REACH, LP_ARC = range(4)
 
 ContactWork = namedtuple(
     "ContactWork",
     ["edge_box", "home", "point_curve", "edge_hash", "bucket", "sorted_edge", "sorted_key",
      "cells", "pairs", "gaps", "x_ref", "offsets_ref", "closed_ref", "list_pairs",
-     "list_state", "list_param"],
+     "list_state", "list_param", "sharp", "curve_window", "chunk_box", "chunk_span"],
 )
 ContactWork.__doc__ = """Preallocated buffers of the contact search (see :func:`make_contact_work`).
 
@@ -172,7 +184,11 @@ Output: pairs : int64 (P, 2), the contact edges (e < f, global edge indices); ga
 Contact list of :func:`track_contacts`: x_ref : float64 (M_cap, 2), the points at the last
 rebuild; offsets_ref : int64 (C_cap + 1,); closed_ref : bool (C_cap,); list_pairs : int32
 (LIST_FACTOR M_cap, 4), edges e < f and their curves; list_state : int64 (10,) and
-list_param : float64 (4,), slots LS_* and LP_*.
+list_param : float64 (4,), slots LS_* and LP_*; curve_window : int32 (C_cap,), each
+curve's window W; sharp : uint8 (M_cap,), per point 1 where the curve turns by more than
+its window allows (scratch of :func:`_local_contacts`); chunk_box : float64 (M_cap, 4) and
+chunk_span : int32 (M_cap, 3), the runs of edges of :func:`_list_pairs` (box; curve, first
+and end edge).
 """
 
 
@@ -201,6 +217,10 @@ def make_contact_work(points: int, curves: int, max_pairs: int = DEFAULT_MAX_PAI
         list_pairs=np.zeros((LIST_FACTOR * points, 4), dtype=np.int32),
         list_state=np.zeros(10, dtype=np.int64),
         list_param=np.zeros(4),
+        sharp=np.zeros(points, dtype=np.uint8),
+        curve_window=np.zeros(curves, dtype=np.int32),
+        chunk_box=np.zeros((points, 4)),
+        chunk_span=np.zeros((points, 3), dtype=np.int32),
     )
 
 
@@ -405,7 +425,7 @@ def _cell_key(c1, c2):
 
 
 @njit(cache=True, error_model="numpy")
-def _build_grid(x, offsets, closed, distance, extra, work):
+def _build_grid(x, offsets, closed, distance, work):
     """Enter every edge of the closed curves once, in the cell of its inflated box's corner.
 
     Returns the edge count (0: nothing to search). Afterwards the edges of bucket b are
@@ -415,48 +435,57 @@ def _build_grid(x, offsets, closed, distance, extra, work):
     """
     ncurves = offsets.shape[0] - 1
     box = work.edge_box
-    total, nedges, wmax = _prepare_curves(x, offsets, closed, distance, extra,
+    total, nedges, wmax = _prepare_curves(x, offsets, closed, distance, 0.0,
                                           work.point_curve, box)
     if nedges == 0:
         return 0
     # Every inflated box fits in one cell, so boxes that overlap have corner cells at most
     # one cell apart in each axis.
     cell = max(GRID_CELL_FACTOR * total / nedges, wmax * (1.0 + 1e-9))
-    inv = 1.0 / cell
+    _fill_grid(box, offsets[ncurves], work.point_curve, 1.0 / cell, work)
+    return nedges
+
+
+@njit(cache=True, error_model="numpy")
+def _fill_grid(box, count, curve, inv, work):
+    """Enter the entries ``k < count`` with ``curve[k] >= 0`` in the cell of their box's
+    lower-left corner ``(box[k, 0], box[k, 2])``, cells of size ``1 / inv``.
+
+    Afterwards the entries of bucket b are ``work.sorted_edge[bucket[b - 1]:bucket[b]]``
+    (``bucket[-1]`` read as 0), in increasing order, with their cell keys in
+    ``work.sorted_key``; ``work.home`` holds each entry's cell and ``work.edge_hash`` its
+    position in ``sorted_edge`` (a counting sort by bucket).
+    """
     home = work.home
-    edge_hash = work.edge_hash
+    position = work.edge_hash
     bucket = work.bucket
+    sorted_entry = work.sorted_edge
+    sorted_key = work.sorted_key
     table = bucket.shape[0] - 1
     mask = table - 1
     bucket[:] = 0
-    # The edges of the searched curves are the points with a curve in point_curve.
-    point_curve = work.point_curve
-    m = offsets[ncurves]
-    for g in range(m):
-        if point_curve[g] < 0:
+    for k in range(count):
+        if curve[k] < 0:
             continue
-        c1 = math.floor(box[g, 0] * inv)
-        c2 = math.floor(box[g, 2] * inv)
-        home[g, 0] = c1
-        home[g, 1] = c2
+        c1 = math.floor(box[k, 0] * inv)
+        c2 = math.floor(box[k, 2] * inv)
+        home[k, 0] = c1
+        home[k, 1] = c2
         hsh = _cell_hash(c1, c2, mask)
-        edge_hash[g] = hsh
+        position[k] = hsh
         bucket[hsh + 1] += 1
     for b in range(1, table + 1):
         bucket[b] += bucket[b - 1]
-    sorted_edge = work.sorted_edge
-    sorted_key = work.sorted_key
-    for g in range(m):
-        if point_curve[g] < 0:
+    for k in range(count):
+        if curve[k] < 0:
             continue
-        hsh = edge_hash[g]
+        hsh = position[k]
         pos = bucket[hsh]
-        sorted_edge[pos] = g
-        sorted_key[pos] = _cell_key(home[g, 0], home[g, 1])
+        sorted_entry[pos] = k
+        sorted_key[pos] = _cell_key(home[k, 0], home[k, 1])
         bucket[hsh] = pos + 1
-        edge_hash[g] = pos  # from here on: the edge's position in sorted_edge
+        position[k] = pos  # from here on: the entry's position in sorted_entry
     # Now bucket[b] is the end of bucket b, which is the start of bucket b + 1.
-    return nedges
 
 
 @njit(cache=True, error_model="numpy")
@@ -488,16 +517,13 @@ def _add_pair(pairs, gaps, count, e, f, gap):
 
 
 @njit(cache=True, error_model="numpy")
-def _search(x, offsets, closed, distance, arc_factor, split, merge, extra, listing, work,
-            out, out_gaps):
-    """The grid search of :func:`find_contacts` (``listing`` False, ``extra`` 0), or the
-    listing of :func:`track_contacts`: every pair not sharing a point (of two curves only
-    if ``merge``) closer than ``distance min(r_e, r_f) + extra``, into ``out`` (no gaps).
+def _search(x, offsets, closed, distance, arc_factor, split, merge, work, out, out_gaps):
+    """The grid search of :func:`find_contacts`: its contacts into ``out`` and ``out_gaps``.
 
     Returns the number of pairs found (``out`` holds the first ``min(count, len(out))``).
     """
     ncurves = offsets.shape[0] - 1
-    if _build_grid(x, offsets, closed, distance, extra, work) == 0:
+    if _build_grid(x, offsets, closed, distance, work) == 0:
         return 0
     point_curve = work.point_curve
     box = work.edge_box
@@ -507,7 +533,6 @@ def _search(x, offsets, closed, distance, arc_factor, split, merge, extra, listi
     sorted_edge = work.sorted_edge
     sorted_key = work.sorted_key
     cells = work.cells
-    cap = out.shape[0]
     count = 0
     for ce in range(ncurves):
         oe = offsets[ce]
@@ -551,10 +576,7 @@ def _search(x, offsets, closed, distance, arc_factor, split, merge, extra, listi
                     rf = box[f, 4]
                     reach = distance * min(re, rf)
                     gap = -1.0
-                    if listing:
-                        if segment_distance(ax, ay, bx, by, cx, cy, dx, dy) < reach + extra:
-                            gap = 0.0
-                    elif not _boxes_apart(ax, ay, bx, by, cx, cy, dx, dy, reach):
+                    if not _boxes_apart(ax, ay, bx, by, cx, cy, dx, dy, reach):
                         if same and not (split and _far_along(x, oe, ne, e - oe, f - oe,
                                                               0.5 * arc_factor * (re + rf))):
                             if _segments_touch(ax, ay, bx, by, cx, cy, dx, dy):
@@ -562,15 +584,7 @@ def _search(x, offsets, closed, distance, arc_factor, split, merge, extra, listi
                         else:
                             gap = _near_gap(ax, ay, bx, by, cx, cy, dx, dy, reach)
                     if gap >= 0.0:
-                        if count < cap:
-                            out[count, 0] = min(e, f)
-                            out[count, 1] = max(e, f)
-                            if listing:
-                                out[count, 2] = ce if e < f else cf
-                                out[count, 3] = cf if e < f else ce
-                            else:
-                                out_gaps[count] = gap
-                        count += 1
+                        count = _add_pair(out, out_gaps, count, min(e, f), max(e, f), gap)
     return count
 
 
@@ -623,13 +637,254 @@ def find_contacts(x: FloatArray, offsets: IntArray, closed: BoolArray, distance:
     ncurves = offsets.shape[0] - 1
     if not contact_work_fits(work, m, ncurves):
         return -1
-    return _search(x, offsets, closed, distance, arc_factor, split, merge, 0.0, False, work,
-                   work.pairs, work.gaps)
+    return _search(x, offsets, closed, distance, arc_factor, split, merge, work, work.pairs,
+                   work.gaps)
 
 
 @njit(cache=True, error_model="numpy")
-def _rebuild_list(x, offsets, closed, distance, merge, skin, work):
-    """Relist the pairs that can come into contact while no point moves more than skin/2."""
+def _local_turn(distance, arc_factor):
+    """The turn ``Theta`` (radians) below which a chain of a curve keeps its ends apart.
+
+    Where each of the ``k <= W`` vertices from edge ``e`` to edge ``f`` turns by at most
+    ``Theta / W``, every edge of the chain points within ``Theta`` of ``e``'s direction
+    ``u``: the chain advances along ``u``, so ``e`` and ``f`` neither cross nor touch, and
+    their distance is at least ``cos(Theta)`` times the length ``L`` of the edges between
+    them. A near contact of one curve needs ``L > arc_factor (r_e + r_f) / 2 >= arc_factor
+    min(r)`` (:func:`_far_along`) and a distance below ``distance min(r)``, which
+    ``cos(Theta) >= distance / arc_factor`` excludes. ``Theta`` is ``LOCAL_TURN`` or less;
+    0 (no window: every pair listed) if no ``Theta > 0`` will do.
+    """
+    if not (arc_factor > 0.0 and distance < arc_factor):
+        return 0.0
+    return min(LOCAL_TURN, math.acos(max(distance, 0.0) / arc_factor))
+
+
+@njit(cache=True, error_model="numpy")
+def _vertex_tan(x, p, q, r):
+    """``tan`` of the turn at point ``p`` between the edges ``q -> p`` and ``p -> r``
+    (``inf`` for a turn of 90 degrees or more, or an edge of length 0)."""
+    ax = x[p, 0] - x[q, 0]
+    ay = x[p, 1] - x[q, 1]
+    bx = x[r, 0] - x[p, 0]
+    by = x[r, 1] - x[p, 1]
+    dot = ax * bx + ay * by
+    if not dot > 0.0:
+        return np.inf
+    return abs(ax * by - ay * bx) / dot
+
+
+@njit(cache=True, error_model="numpy")
+def _mark_sharp(x, o, n, tan_turn, sharp, store):
+    """Number of points of the closed curve ``x[o:o+n]`` turning by more than
+    ``atan(tan_turn)`` (or next to an edge of length 0); if ``store``, ``sharp[p]`` is set
+    to 1 at those and 0 elsewhere. No division, no branch in the loop."""
+    count = 0
+    for v in range(n):
+        p = o + v
+        q = p - 1 + (n if v == 0 else 0)
+        r = p + 1 - (n if v == n - 1 else 0)
+        ax = x[p, 0] - x[q, 0]
+        ay = x[p, 1] - x[q, 1]
+        bx = x[r, 0] - x[p, 0]
+        by = x[r, 1] - x[p, 1]
+        dot = ax * bx + ay * by
+        bent = (dot <= 0.0) | (abs(ax * by - ay * bx) > tan_turn * dot)
+        if store:
+            sharp[p] = bent
+        count += bent
+    return count
+
+
+@njit(cache=True, error_model="numpy")
+def _curve_windows(x, offsets, closed, turn, work):
+    """Choose each curve's window W into ``work.curve_window`` (see ``LOCAL_WINDOW_MAX``):
+    the largest ``W <= LOCAL_WINDOW_MAX`` with every vertex turning by at most
+    ``LOCAL_MARGIN turn / W``, and ``2 W + 4`` points at most; 0 below ``LOCAL_WINDOW_MIN``."""
+    window = work.curve_window
+    for c in range(offsets.shape[0] - 1):
+        o = offsets[c]
+        n = offsets[c + 1] - o
+        window[c] = 0
+        if not closed[c] or n < 2 * LOCAL_WINDOW_MIN + 4 or turn <= 0.0:
+            continue
+        worst = 0.0
+        for v in range(n):
+            p = o + v
+            worst = max(worst, _vertex_tan(x, p, p - 1 if v > 0 else o + n - 1,
+                                           p + 1 if v < n - 1 else o))
+        w = min(LOCAL_WINDOW_MAX, (n - 4) // 2)
+        if worst > 0.0:
+            w = min(w, int(math.floor(LOCAL_MARGIN * turn / math.atan(worst))))
+        window[c] = w if w >= LOCAL_WINDOW_MIN else 0
+
+
+@njit(cache=True, error_model="numpy")
+def _local_contacts(x, offsets, closed, distance, arc_factor, split, turn, work, count):
+    """Add to ``work.pairs`` the contacts among the pairs that the list leaves out: those
+    of one curve at most its window ``W`` edges apart, tested where their chain has a
+    vertex turning by more than ``turn / W`` (or an edge of length 0); the others are not
+    in contact (:func:`_local_turn`). Returns the new count.
+
+    One pass over the points marks the sharp vertices; each pair is tested once, at the
+    first sharp vertex of its chain (vertex ``v`` joins edges ``v`` and ``v + 1``; the
+    chain of edges ``i`` and ``j = i + k`` has the vertices ``i .. j - 1``).
+    """
+    sharp = work.sharp
+    for c in range(offsets.shape[0] - 1):
+        window = work.curve_window[c]
+        if window <= 0:
+            continue
+        o = offsets[c]
+        n = offsets[c + 1] - o
+        tan_turn = math.tan(turn / window)
+        if _mark_sharp(x, o, n, tan_turn, sharp, False) == 0:
+            continue
+        _mark_sharp(x, o, n, tan_turn, sharp, True)
+        for v in range(n):
+            if sharp[o + v] == 0:
+                continue
+            for back in range(window):
+                i = v - back
+                if back > 0 and sharp[o + (i + n) % n] != 0:
+                    break  # the chains from here on were tested at that vertex
+                e = o + (i + n) % n
+                for k in range(max(2, back + 1), window + 1):
+                    f = o + (i + k + n) % n
+                    gap = _pair_gap(x, offsets, c, c, e, f, distance, arc_factor, split, True)
+                    if gap >= 0.0:
+                        count = _add_pair(work.pairs, work.gaps, count, min(e, f), max(e, f),
+                                          gap)
+    return count
+
+
+@njit(cache=True, error_model="numpy")
+def _all_local(a0, a1, b0, b1, n, window):
+    """True if every edge of the run ``[a0, a1)`` is within ``window`` edges (either way
+    round a curve of ``n``) of every edge of the run ``[b0, b1)``."""
+    if max(a1, b1) - 1 - min(a0, b0) <= window:
+        return True
+    return max(b0 - (a1 - 1), a0 - (b1 - 1)) >= n - window
+
+
+@njit(cache=True, error_model="numpy")
+def _list_pairs(x, offsets, closed, distance, merge, extra, work, out):
+    """The list of :func:`track_contacts`: every pair of edges not sharing a point (of two
+    curves only if ``merge``) closer than ``distance min(r_e, r_f) + extra``, but the pairs
+    of one curve within its window (``work.curve_window``), into ``out`` (edges ``e < f``
+    and their curves). Returns the number of pairs (``out`` holds the first
+    ``min(count, len(out))``).
+
+    The grid of :func:`find_contacts`, with runs of ``CHUNK`` consecutive edges of a curve
+    as its entries (their boxes the union of the edges' inflated boxes): a pair of runs
+    whose boxes are apart, or of one curve and all within its window, is skipped at once.
+    """
+    ncurves = offsets.shape[0] - 1
+    box = work.edge_box
+    total, nedges, wmax = _prepare_curves(x, offsets, closed, distance, extra,
+                                          work.point_curve, box)
+    if nedges == 0:
+        return 0
+    cbox = work.chunk_box
+    span = work.chunk_span
+    nchunks = 0
+    widest = 0.0
+    for c in range(ncurves):
+        o = offsets[c]
+        n = offsets[c + 1] - o
+        if not closed[c] or n < 3:
+            continue
+        for a in range(o, o + n, CHUNK):
+            b = min(a + CHUNK, o + n)
+            x0, x1, y0, y1 = box[a, 0], box[a, 1], box[a, 2], box[a, 3]
+            for g in range(a + 1, b):
+                x0 = min(x0, box[g, 0])
+                x1 = max(x1, box[g, 1])
+                y0 = min(y0, box[g, 2])
+                y1 = max(y1, box[g, 3])
+            cbox[nchunks, 0] = x0
+            cbox[nchunks, 1] = x1
+            cbox[nchunks, 2] = y0
+            cbox[nchunks, 3] = y1
+            span[nchunks, 0] = c
+            span[nchunks, 1] = a
+            span[nchunks, 2] = b
+            widest = max(widest, x1 - x0, y1 - y0)
+            nchunks += 1
+    # As _build_grid, with the runs for edges: overlapping boxes have corner cells at most
+    # one cell apart in each axis.
+    cell = max(GRID_CELL_FACTOR * total / nedges, widest * (1.0 + 1e-9))
+    _fill_grid(cbox, nchunks, span[:, 0], 1.0 / cell, work)
+    home = work.home
+    position = work.edge_hash
+    bucket = work.bucket
+    sorted_run = work.sorted_edge
+    sorted_key = work.sorted_key
+    point_curve = work.point_curve
+    window = work.curve_window
+    cells = work.cells
+    cap = out.shape[0]
+    count = 0
+    h1 = home[0, 0] + 2  # no cell looked up yet
+    h2 = home[0, 1]
+    for ka in range(nchunks):
+        if home[ka, 0] != h1 or home[ka, 1] != h2:
+            h1 = home[ka, 0]
+            h2 = home[ka, 1]
+            _look_up_cells(h1, h2, bucket, cells)
+        ca, a0, a1 = span[ka, 0], span[ka, 1], span[ka, 2]
+        oa = offsets[ca]
+        na = offsets[ca + 1] - oa
+        wa = window[ca]
+        ax0, ax1, ay0, ay1 = cbox[ka, 0], cbox[ka, 1], cbox[ka, 2], cbox[ka, 3]
+        for d in range(5):
+            key = cells[d, 0]
+            # The own cell from this run on (itself included: the pairs within a run).
+            first = position[ka] if d == 0 else cells[d, 1]
+            for idx in range(first, cells[d, 2]):
+                if sorted_key[idx] != key:
+                    continue
+                kb = sorted_run[idx]
+                cb = span[kb, 0]
+                b0, b1 = span[kb, 1], span[kb, 2]
+                if cb == ca:
+                    if wa > 0 and _all_local(a0, a1, b0, b1, na, wa):
+                        continue
+                elif not merge:
+                    continue
+                if cbox[kb, 0] > ax1 or cbox[kb, 1] < ax0 or cbox[kb, 2] > ay1 \
+                        or cbox[kb, 3] < ay0:
+                    continue
+                ob = offsets[cb]
+                for e in range(a0, a1):
+                    s = e - 1 if e > oa else oa + na - 1
+                    ex0, ex1, ey0, ey1, re = box[e, 0], box[e, 1], box[e, 2], box[e, 3], box[e, 4]
+                    for f in range(e + 1 if kb == ka else b0, b1):
+                        if cb == ca:
+                            dij = abs(e - f)
+                            if dij == 1 or dij == na - 1:
+                                continue
+                            if wa > 0 and (dij <= wa or dij >= na - wa):
+                                continue
+                        if box[f, 0] > ex1 or box[f, 1] < ex0 or box[f, 2] > ey1 \
+                                or box[f, 3] < ey0:
+                            continue
+                        t = f - 1 if f > ob else offsets[cb + 1] - 1
+                        reach = distance * min(re, box[f, 4]) + extra
+                        if segment_distance(x[s, 0], x[s, 1], x[e, 0], x[e, 1], x[t, 0],
+                                            x[t, 1], x[f, 0], x[f, 1]) < reach:
+                            if count < cap:
+                                out[count, 0] = min(e, f)
+                                out[count, 1] = max(e, f)
+                                out[count, 2] = ca if e < f else cb
+                                out[count, 3] = cb if e < f else ca
+                            count += 1
+    return count
+
+
+@njit(cache=True, error_model="numpy")
+def _rebuild_list(x, offsets, closed, distance, arc_factor, merge, skin, work):
+    """Relist the pairs that can come into contact while no point moves more than skin/2
+    (but the pairs of one curve that :func:`_local_contacts` tests)."""
     m = x.shape[0]
     ncurves = offsets.shape[0] - 1
     state = work.list_state
@@ -640,18 +895,15 @@ def _rebuild_list(x, offsets, closed, distance, merge, skin, work):
         o = offsets[c]
         n = offsets[c + 1] - o
         if closed[c] and n >= 3:
-            for i in range(n):
-                g = o + i
-                q = g - 1 if i > 0 else o + n - 1
-                total += math.hypot(x[g, 0] - x[q, 0], x[g, 1] - x[q, 1])
+            total += _curve_length(x, o, n)[0]
             nedges += n
     skin_abs = skin * total / nedges if nedges > 0 else 0.0
     # While no point moves more than skin_abs / 2, a distance drops and an edge length
     # grows by at most skin_abs: a pair farther apart than distance min(r) + (1 + distance)
     # skin_abs cannot reach distance min(r') (nor cross).
     extra = (1.0 + distance) * skin_abs
-    count = _search(x, offsets, closed, distance, 0.0, True, merge, extra, True, work,
-                    work.list_pairs, work.gaps)
+    _curve_windows(x, offsets, closed, _local_turn(distance, arc_factor), work)
+    count = _list_pairs(x, offsets, closed, distance, merge, extra, work, work.list_pairs)
     for p in range(m):
         work.x_ref[p, 0] = x[p, 0]
         work.x_ref[p, 1] = x[p, 1]
@@ -669,6 +921,7 @@ def _rebuild_list(x, offsets, closed, distance, merge, skin, work):
     param[LP_DISTANCE] = distance
     param[LP_SKIN] = skin
     param[LP_REACH] = 0.5 * skin_abs
+    param[LP_ARC] = arc_factor
 
 
 @njit(cache=True, error_model="numpy")
@@ -678,19 +931,23 @@ def track_contacts(x: FloatArray, offsets: IntArray, closed: BoolArray, distance
     """:func:`find_contacts` for a state that moves a little between calls (every time step).
 
     The same contacts as :func:`find_contacts` (same arguments, same outputs in
-    ``work.pairs`` and ``work.gaps``), from a list of nearby edge pairs kept in ``work``
-    (a neighbour list with a skin, as in molecular dynamics): a call re-tests the listed
-    pairs only, after one pass that measures how far the points moved since the list was
-    made. The list is made again (by the grid search) when a point moved more than
-    ``skin / 2`` mean edge lengths, when the number of points or curves, ``offsets``,
-    ``distance`` or ``merge`` changed, or when ``work.list_state[LS_VALID]`` was set to 0.
+    ``work.pairs`` and ``work.gaps``; the order may differ), from a list of nearby edge
+    pairs kept in ``work`` (a neighbour list with a skin, as in molecular dynamics). A call
+    measures in one pass how far the points moved since the list was made, re-tests the
+    listed pairs, and, in one more pass, looks for vertices that turn sharply: only there
+    can two edges of one curve within its window W be in contact, and those pairs are not
+    listed (:func:`_local_turn`, :func:`_local_contacts`). The list is made again (by
+    :func:`_list_pairs`) when a point moved more than ``skin / 2`` mean edge lengths, when
+    the number of points or curves, ``offsets``, ``distance``, ``arc_factor`` or ``merge``
+    changed, or when ``work.list_state[LS_VALID]`` was set to 0.
 
     Parameters
     ----------
     skin : float
         Width of the margin, in mean edge lengths (``DEFAULT_SKIN``). A wider skin lists
-        more pairs (from about 1 - distance, the second neighbours along a curve) but
-        relists less often; the list is remade after about ``skin h / (2 v dt)`` steps.
+        the pairs of a wider band around each curve (beyond its window these are only
+        parts of curves that come close) and relists less often: after about
+        ``skin h / (2 v dt)`` steps.
 
     Returns
     -------
@@ -703,11 +960,14 @@ def track_contacts(x: FloatArray, offsets: IntArray, closed: BoolArray, distance
     in lengths) when listed is not listed; while every point stays within ``s / 2`` of its
     listed position, its distance falls and the lengths grow by at most ``s``, so it stays
     farther apart than ``distance min(r'_e, r'_f)`` and cannot cross: the result equals the
-    full search's. If the list overflowed, every call is a full search until the next list.
-    When a list lived fewer than ``LIST_MIN_LIFE`` calls, the next ``LIST_BACKOFF`` calls are
-    full searches, twice as many after every such list (fast motion: making a list costs
-    about three searches), so the cost tends to the full search's when every step moves the
-    points by more than ``skin / 2``.
+    full search's. Each curve's window is chosen when the list is made
+    (:func:`_curve_windows`: up to ``LOCAL_WINDOW_MAX`` edges on a finely sampled smooth
+    curve, 0 on a coarse or cornered one, which is then listed whole); the per-call test of
+    its sharp vertices keeps the result exact however the curve bends afterwards. If the
+    list overflowed, every call is a full search until the next list. When a list lived
+    fewer than ``LIST_MIN_LIFE`` calls, the next ``LIST_BACKOFF`` calls are full searches,
+    twice as many after every such list (fast motion), so the cost tends to the full
+    search's when every step moves the points by more than ``skin / 2``.
     """
     m = x.shape[0]
     ncurves = offsets.shape[0] - 1
@@ -717,10 +977,11 @@ def track_contacts(x: FloatArray, offsets: IntArray, closed: BoolArray, distance
     param = work.list_param
     if state[LS_PLAIN] > 0:
         state[LS_PLAIN] -= 1
-        return _search(x, offsets, closed, distance, arc_factor, split, merge, 0.0, False,
-                       work, work.pairs, work.gaps)
+        return _search(x, offsets, closed, distance, arc_factor, split, merge, work,
+                       work.pairs, work.gaps)
     changed = (state[LS_VALID] == 0 or state[LS_POINTS] != m or state[LS_CURVES] != ncurves
                or param[LP_DISTANCE] != distance or param[LP_SKIN] != skin
+               or param[LP_ARC] != arc_factor
                or state[LS_MERGE] != (1 if merge else 0))
     if not changed:
         for c in range(ncurves + 1):
@@ -745,16 +1006,16 @@ def track_contacts(x: FloatArray, offsets: IntArray, closed: BoolArray, distance
             state[LS_BACKOFF] = min(max(2 * state[LS_BACKOFF], LIST_BACKOFF), LIST_BACKOFF_MAX)
             state[LS_VALID] = 0
             state[LS_PLAIN] = state[LS_BACKOFF] - 1
-            return _search(x, offsets, closed, distance, arc_factor, split, merge, 0.0, False,
-                           work, work.pairs, work.gaps)
+            return _search(x, offsets, closed, distance, arc_factor, split, merge, work,
+                           work.pairs, work.gaps)
         if moved:
             state[LS_BACKOFF] = 0  # the last list lived long: slow motion
-        _rebuild_list(x, offsets, closed, distance, merge, skin, work)
+        _rebuild_list(x, offsets, closed, distance, arc_factor, merge, skin, work)
         state[LS_CALLS] = 0
     state[LS_CALLS] += 1
     if state[LS_OVERFLOW] != 0:
-        return _search(x, offsets, closed, distance, arc_factor, split, merge, 0.0, False,
-                       work, work.pairs, work.gaps)
+        return _search(x, offsets, closed, distance, arc_factor, split, merge, work,
+                       work.pairs, work.gaps)
     pairs = work.pairs
     gaps = work.gaps
     listed = work.list_pairs
@@ -766,7 +1027,8 @@ def track_contacts(x: FloatArray, offsets: IntArray, closed: BoolArray, distance
                         split, merge)
         if gap >= 0.0:
             count = _add_pair(pairs, gaps, count, e, f, gap)
-    return count
+    return _local_contacts(x, offsets, closed, distance, arc_factor, split,
+                           _local_turn(distance, arc_factor), work, count)
 
 
 @njit(cache=True, error_model="numpy")
@@ -781,7 +1043,7 @@ def count_candidates(x: FloatArray, offsets: IntArray, closed: BoolArray, distan
     ncurves = offsets.shape[0] - 1
     if not contact_work_fits(work, m, ncurves):
         return -1
-    if _build_grid(x, offsets, closed, distance, 0.0, work) == 0:
+    if _build_grid(x, offsets, closed, distance, work) == 0:
         return 0
     home = work.home
     cells = work.cells
@@ -987,7 +1249,10 @@ def reconnect(x: FloatArray, offsets: IntArray, closed: BoolArray, ids: IntArray
         for k in range(npairs):
             if key[k] > -1.0:
                 key[k] = np.inf
-    order = np.argsort(key[:npairs], kind="mergesort")
+    # Ties (crossings all have key -1) are broken by the pair (e, f), not by the order the
+    # search found them in: a full search and a contact list give the same reconnection.
+    canon = np.argsort(pairs[:npairs, 0] * m + pairs[:npairs, 1])
+    order = canon[np.argsort(key[canon], kind="mergesort")]
 
     used = np.zeros(m, dtype=np.bool_)
     affected = np.zeros(ncurves, dtype=np.bool_)

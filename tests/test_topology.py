@@ -288,7 +288,8 @@ def tracked(x, offsets, closed, work, *, distance=DIST, split=True, merge=True, 
 
 @pytest.mark.parametrize("speed", [0.005, 0.03, 0.3])
 @pytest.mark.parametrize("seed", range(4))
-def test_tracked_contacts_equal_brute_force_while_the_curves_move(seed, speed):
+@pytest.mark.parametrize("skin", [0.25, T.DEFAULT_SKIN])
+def test_tracked_contacts_equal_brute_force_while_the_curves_move(seed, speed, skin):
     # Slow motion (the list lives long), medium, and fast (a full search most calls).
     rng = np.random.default_rng(seed)
     x, offsets, closed = wavy_curves(4 * seed + 1, points=(60, 200), amplitude=0.2)  # 2 curves
@@ -298,7 +299,7 @@ def test_tracked_contacts_equal_brute_force_while_the_curves_move(seed, speed):
     found_any = False
     for _ in range(30):
         x = x + speed * h * (drift + 0.3 * rng.normal(size=x.shape))
-        found = tracked(x, offsets, closed, work)
+        found = tracked(x, offsets, closed, work, skin=skin)
         reference = contacts_brute(x, offsets, closed)
         assert found.keys() == reference.keys()
         for k, g in found.items():
@@ -306,8 +307,38 @@ def test_tracked_contacts_equal_brute_force_while_the_curves_move(seed, speed):
         found_any |= bool(found)
     assert found_any
     if speed == 0.005:
-        # The list is remade only when a point moved h / 8: here every few calls.
-        assert work.list_state[T.LS_BUILDS] <= 10
+        # The list is remade only when a point moved skin h / 2: here every few calls.
+        assert work.list_state[T.LS_BUILDS] <= (10 if skin < 1 else 2)
+
+
+@pytest.mark.parametrize("skin", [0.25, T.DEFAULT_SKIN])
+def test_tracked_contacts_of_a_smooth_curve_folding_within_its_window_equal_brute_force(skin):
+    # A fine circle gets the largest window: the list leaves out its pairs up to
+    # LOCAL_WINDOW_MAX edges apart. Two neighbouring points then move past each other (and
+    # out), so that the curve crosses itself between edges two apart: the contact must
+    # come from the test at the sharp vertices; with the small skin the list is remade
+    # meanwhile with the window of the bent curve.
+    n = 400
+    x0, offsets, closed = state(circle(0, 0, 1, n))
+    h = 2 * np.pi / n
+    th = 2 * np.pi * np.arange(n) / n
+    tangent = np.column_stack((-np.sin(th), np.cos(th)))
+    move = np.zeros((n, 2))
+    move[101] = 3 * tangent[101] + 0.5 * x0[101]
+    move[102] = -3 * tangent[102] + 0.5 * x0[102]
+    work = T.make_contact_work(n, 1, max_pairs=100_000)
+    assert tracked(x0, offsets, closed, work, skin=skin) == {}
+    assert work.curve_window[0] == T.LOCAL_WINDOW_MAX
+    crossed = []
+    for t in np.linspace(0.0, 1.5, 31):
+        x = np.ascontiguousarray(x0 + t * h * move)
+        found = tracked(x, offsets, closed, work, skin=skin)
+        reference = contacts_brute(x, offsets, closed)
+        assert found.keys() == reference.keys()
+        for k, g in found.items():
+            assert g == pytest.approx(reference[k], abs=1e-15)
+        crossed.append(found == {(101, 103): 0.0})
+    assert not crossed[0] and all(crossed[-20:])
 
 
 def test_tracked_contacts_follow_changes_of_the_state_and_options():
