@@ -1,10 +1,18 @@
 """Start-up of the ``flow`` command: what only the command's own process may change.
 
-numba probes for BLAS the first time it compiles or loads anything, by importing
-``scipy.linalg`` (0.2 s of a 0.6 s start). flow's kernels use no BLAS (no ``np.dot``, no
-``np.linalg``), so in the process of a ``flow`` command the probe is answered "no BLAS" at
-once; a library user's process (``import flow``) is left alone, since its own numba code
-may need BLAS.
+Two costs of numba come before the first step of a run, and neither buys flow anything:
+
+- Loading a function from numba's cache first "refreshes" the compiler's contexts: it
+  imports and installs every registry of implementations numba has (array maths, random,
+  typed containers, ...; 0.2-0.3 s). Those are what a *compile* needs; the cached machine
+  code needs only numba's runtime (NRT). In the command's process a cache load initializes
+  the runtime alone; a compile (a cache miss) still refreshes the contexts, in numba's
+  compiler itself.
+- Loading numba's array maths probes for BLAS by importing ``scipy.linalg`` (0.2 s).
+  flow's kernels use no BLAS (no ``np.dot``, no ``np.linalg``), so when a compile loads the
+  registries the probe is answered "no BLAS" at once.
+
+A library user's process (``import flow``) is left alone: its own numba code may need both.
 """
 
 from __future__ import annotations
@@ -14,7 +22,7 @@ import sys
 
 
 class _NoScipyLinalg(importlib.abc.MetaPathFinder):
-    """Refuses ``scipy.linalg`` (and its submodules) while numba's array maths module loads."""
+    """Refuses ``scipy.linalg`` (and its submodules) while numba's registries load."""
 
     def find_spec(self, fullname, path, target=None):  # noqa: ARG002 - importlib API
         if fullname == "scipy.linalg" or fullname.startswith("scipy.linalg."):
@@ -22,17 +30,40 @@ class _NoScipyLinalg(importlib.abc.MetaPathFinder):
         return None
 
 
-def skip_blas_probe() -> None:
-    """Load numba's array maths with its BLAS probe answered "no" (see the module docstring).
+def fast_start() -> None:
+    """Make numba's cache loads and first compile cheap in this process (module docstring).
 
-    Does nothing if scipy.linalg is already imported (the probe is then free) or numba's
-    array maths already loaded.
+    Idempotent. Leaves numba as it is if its internals are not the expected ones.
     """
-    if "scipy.linalg" in sys.modules or "numba.np.arraymath" in sys.modules:
+    from numba.core import caching, cpu
+    from numba.core.runtime import rtsys
+
+    cache = caching.Cache
+    if getattr(cache.load_overload, "_flow", False) or not (
+        hasattr(cache, "_load_overload") and hasattr(cache, "_guard_against_spurious_io_errors")
+        and hasattr(cpu.CPUContext, "load_additional_registries")
+    ):
         return
-    blocker = _NoScipyLinalg()
-    sys.meta_path.insert(0, blocker)
-    try:
-        import numba.np.arraymath  # noqa: F401 - its import runs the probe
-    finally:
-        sys.meta_path.remove(blocker)
+
+    def load_overload(self, sig, target_context):
+        # numba's own version first calls target_context.refresh().
+        rtsys.initialize(target_context)
+        with self._guard_against_spurious_io_errors():
+            return self._load_overload(sig, target_context)
+        return None  # the guard swallowed an I/O error: a cache miss
+
+    registries = cpu.CPUContext.load_additional_registries
+
+    def load_additional_registries(self):
+        if "scipy.linalg" in sys.modules or "numba.np.arraymath" in sys.modules:
+            return registries(self)
+        blocker = _NoScipyLinalg()
+        sys.meta_path.insert(0, blocker)
+        try:
+            return registries(self)
+        finally:
+            sys.meta_path.remove(blocker)
+
+    load_overload._flow = True
+    cache.load_overload = load_overload
+    cpu.CPUContext.load_additional_registries = load_additional_registries

@@ -260,15 +260,17 @@ def _warm_parser() -> argparse.ArgumentParser:
 def warm_command(argv: Sequence[str]) -> int:
     """``flow warm [CASE_DIR ...] [--workers N]``: :func:`flow.warm.warm`."""
     args = _warm_parser().parse_args(list(argv))
+    from flow._startup import fast_start
     from flow.warm import warm
 
+    fast_start()
     return warm(args.cases, args.workers)
 
 
 def _run(args, stop: _StopFlag) -> int:
-    from flow._startup import skip_blas_probe
+    from flow._startup import fast_start
 
-    skip_blas_probe()
+    fast_start()
     from flow.runner import run_case
 
     from flow.errors import CaseError
@@ -300,9 +302,9 @@ def _run(args, stop: _StopFlag) -> int:
 
 
 def _check(args) -> int:
-    from flow._startup import skip_blas_probe
+    from flow._startup import fast_start
 
-    skip_blas_probe()
+    fast_start()
     from flow.case import load_case
 
     case = load_case(args.case, args.set)

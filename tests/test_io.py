@@ -22,6 +22,7 @@ from vtkmodules.vtkCommonDataModel import VTK_LINE, VTK_POLY_LINE, vtkCellArray,
 from vtkmodules.vtkIOXML import vtkXMLPolyDataReader, vtkXMLPolyDataWriter
 
 import flow.io.series
+import flow.io.vtp
 from flow.errors import FlowError
 from flow.io import (
     COMPRESSIONS,
@@ -260,6 +261,26 @@ def test_compressed_arrays_whose_size_is_a_multiple_of_the_block_size(tmp_path, 
     poly = vtk_read(path)
     assert vtk_to_numpy(poly.GetPoints().GetData()).tobytes() == xyz.tobytes()
     assert read_vtp(path).points.tobytes() == xyz.tobytes()
+
+
+@pytest.mark.parametrize("compression", ["zlib", "lz4"])
+def test_large_arrays_compressed_by_threads_give_the_same_file(tmp_path, compression,
+                                                               monkeypatch):
+    # 5000 x 3 doubles in blocks of 1024 bytes: 118 blocks, beyond _POOL_BLOCKS (64), so
+    # the points go through the thread pool; the scalar (40 blocks) does not.
+    xyz = awkward_floats(3 * 5000, 8).reshape(5000, 3)
+    data = {"k": awkward_floats(5000, 9)}
+    monkeypatch.setattr(flow.io.vtp, "_pool", None)
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    write_vtp(tmp_path / "pooled.vtp", xyz, point_data=data, compression=compression,
+              block_size=1024)
+    assert flow.io.vtp._pool is not None  # the pool was used
+    monkeypatch.setattr(flow.io.vtp, "_POOL_BLOCKS", 10**9)
+    write_vtp(tmp_path / "serial.vtp", xyz, point_data=data, compression=compression,
+              block_size=1024)
+    assert (tmp_path / "pooled.vtp").read_bytes() == (tmp_path / "serial.vtp").read_bytes()
+    assert vtk_to_numpy(vtk_read(tmp_path / "pooled.vtp").GetPoints().GetData()).tobytes() \
+        == xyz.tobytes()
 
 
 def test_compression_shrinks_smooth_data_and_none_is_raw(tmp_path):

@@ -43,12 +43,15 @@ import sys
 import zlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 from xml.etree import ElementTree as ET
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
 import numpy.typing as npt
+
+if TYPE_CHECKING:
+    from concurrent.futures import ThreadPoolExecutor
 
 __all__ = [
     "COMPRESSIONS",
@@ -202,6 +205,21 @@ def _raw_bytes(a: npt.NDArray[Any]) -> memoryview:
 
 
 _ONE_BLOCK = struct.Struct("<4Q")
+#: An array of at least this many blocks is compressed by a pool of threads (LZ4 and zlib
+#: release the GIL while they compress); the blocks and so the file are the same.
+_POOL_BLOCKS = 64
+_pool: tuple[int, ThreadPoolExecutor] | None = None
+
+
+def _block_pool() -> ThreadPoolExecutor:
+    """This process's compression threads, one per core (made afresh after a fork)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    global _pool
+    if _pool is None or _pool[0] != os.getpid():
+        _pool = (os.getpid(), ThreadPoolExecutor(max_workers=os.cpu_count() or 1,
+                                                 thread_name_prefix="flow-vtp"))
+    return _pool[1]
 #: Below this many appended bytes a file is joined in memory and written in one call.
 _JOIN_BYTES = 1 << 20
 
@@ -242,7 +260,11 @@ class _Appended:
             self.offset += 32 + len(block)
             return start
         view = memoryview(data)
-        blocks = [self.compress(view[k : k + size]) for k in range(0, n, size)]
+        pieces = (view[k : k + size] for k in range(0, n, size))
+        if n >= _POOL_BLOCKS * size and (os.cpu_count() or 1) > 1:
+            blocks = list(_block_pool().map(self.compress, pieces, chunksize=16))
+        else:
+            blocks = [self.compress(piece) for piece in pieces]
         lengths = [len(b) for b in blocks]
         self.chunks.append(struct.pack(f"<{3 + len(blocks)}Q", len(blocks), size, n % size,
                                        *lengths))
