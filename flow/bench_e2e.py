@@ -90,6 +90,8 @@ def fig4a(repeat: int = 3) -> dict:
                 record = json.loads((out / "run.json").read_text())
                 best = min(best, seconds)
                 first = min(first, record["first_step_at"] - epoch)
+            # In process, after a first run: the second pays no import and no kernel load.
+            _loop_share(FIG4A, extra[1:] if extra else [])
             total, loop, snapshots = _loop_share(FIG4A, extra[1:] if extra else [])
             rows[name] = {"process_s": best, "first_step_s": first, "run_s": total,
                           "loop_s": loop, "loop_share": loop / total, "snapshots": snapshots}

@@ -287,7 +287,7 @@ def build_topology(topology: dict, initial: InitialCurves) -> TopologyControl:
     formula) are fixed here, from the case's initial state, so that a resumed run uses the
     same ones.
     """
-    from flow.topology import default_min_area
+    from flow.topology_work import default_min_area
 
     min_area = topology["min_area"]
     if min_area is None:

@@ -44,14 +44,16 @@ from flow.codes import (
     UNIT1, UNIT2, UPPER, WORK_C, WORK_Z,
 )
 from flow.kernels import polygon_geometry, solve_cyclic_tridiagonal
-from flow.topology import _target_points as target_points
-from flow.topology import track_contacts
 
 from .law import CONSTRAINED, OPEN_CURVES, STEP_CONTROL, TOPOLOGY_CHANGES, shape_phi
 from .scheme_common import (
     adaptive_step, check_finite, normal_velocities, shape_terms, system_rows,
 )
 from .scheme_open import check_open, compute_velocities_open, semi_implicit_step_open
+
+if TOPOLOGY_CHANGES:  # only then: importing its ~45 compiled functions takes ~30 ms
+    from flow.topology import _target_points as target_points
+    from flow.topology import track_contacts
 
 # OPEN_CURVES, TOPOLOGY_CHANGES, STEP_CONTROL and CONSTRAINED are constants of the law
 # module: where one is False numba prunes its branches before typing them, so that a loop

@@ -105,7 +105,7 @@ class Stepper:
         self._moving = [(e.x1, e.x2) for e in moving]
         self._time_control = time_control
         from flow.solver import TopologyControl
-        from flow.topology import default_min_area, make_contact_work
+        from flow.topology_work import default_min_area, make_contact_work
 
         self.topology_control = topology if topology is not None else TopologyControl()
         tp = self.topology_control
