@@ -704,23 +704,31 @@ def _all_local(a0, a1, b0, b1, n, window):
 
 
 @njit(cache=True, error_model="numpy")
-def _list_pairs(x, offsets, closed, distance, merge, extra, work, out):
+def _list_pairs(x, offsets, closed, distance, merge, skin, work, out):
     """The list of :func:`track_contacts`: every pair of edges not sharing a point (of two
     curves only if ``merge``) closer than ``distance min(r_e, r_f) + extra``, but the pairs
     of one curve within its window (``work.curve_window``), into ``out`` (edges ``e < f``
-    and their curves). Returns the number of pairs (``out`` holds the first
-    ``min(count, len(out))``).
+    and their curves), with ``extra = (1 + distance) s`` and ``s`` the skin in mean edge
+    lengths. Returns ``(count, s)``: the number of pairs (``out`` holds the first
+    ``min(count, len(out))``) and the skin ``s``.
 
+    While no point moves more than ``s / 2``, a distance drops and an edge length grows by
+    at most ``s``: a pair not listed cannot come within ``distance min(r')`` (nor cross).
     The grid of :func:`find_contacts`, with runs of ``CHUNK`` consecutive edges of a curve
     as its entries (their boxes the union of the edges' inflated boxes): a pair of runs
     whose boxes are apart, or of one curve and all within its window, is skipped at once.
     """
     ncurves = offsets.shape[0] - 1
     box = work.edge_box
-    total, nedges, wmax = _prepare_curves(x, offsets, closed, distance, extra,
+    # The edge boxes are inflated by distance r / 2; extra / 2 more is added to the boxes
+    # of the runs, and to the edges' where they are compared.
+    total, nedges, wmax = _prepare_curves(x, offsets, closed, distance, 0.0,
                                           work.point_curve, box)
     if nedges == 0:
-        return 0
+        return 0, 0.0
+    skin_abs = skin * total / nedges
+    extra = (1.0 + distance) * skin_abs
+    half = 0.5 * extra
     cbox = work.chunk_box
     span = work.chunk_span
     nchunks = 0
@@ -738,14 +746,14 @@ def _list_pairs(x, offsets, closed, distance, merge, extra, work, out):
                 x1 = max(x1, box[g, 1])
                 y0 = min(y0, box[g, 2])
                 y1 = max(y1, box[g, 3])
-            cbox[nchunks, 0] = x0
-            cbox[nchunks, 1] = x1
-            cbox[nchunks, 2] = y0
-            cbox[nchunks, 3] = y1
+            cbox[nchunks, 0] = x0 - half
+            cbox[nchunks, 1] = x1 + half
+            cbox[nchunks, 2] = y0 - half
+            cbox[nchunks, 3] = y1 + half
             span[nchunks, 0] = c
             span[nchunks, 1] = a
             span[nchunks, 2] = b
-            widest = max(widest, x1 - x0, y1 - y0)
+            widest = max(widest, x1 - x0 + extra, y1 - y0 + extra)
             nchunks += 1
     # As _build_grid, with the runs for edges: overlapping boxes have corner cells at most
     # one cell apart in each axis.
@@ -802,8 +810,8 @@ def _list_pairs(x, offsets, closed, distance, merge, extra, work, out):
                                 continue
                             if wa > 0 and (dij <= wa or dij >= na - wa):
                                 continue
-                        if box[f, 0] > ex1 or box[f, 1] < ex0 or box[f, 2] > ey1 \
-                                or box[f, 3] < ey0:
+                        if box[f, 0] > ex1 + extra or box[f, 1] < ex0 - extra \
+                                or box[f, 2] > ey1 + extra or box[f, 3] < ey0 - extra:
                             continue
                         t = f - 1 if f > ob else offsets[cb + 1] - 1
                         reach = distance * min(re, box[f, 4]) + extra
@@ -815,7 +823,7 @@ def _list_pairs(x, offsets, closed, distance, merge, extra, work, out):
                                 out[count, 2] = ca if e < f else cb
                                 out[count, 3] = cb if e < f else ca
                             count += 1
-    return count
+    return count, skin_abs
 
 
 @njit(cache=True, error_model="numpy")
@@ -826,21 +834,9 @@ def _rebuild_list(x, offsets, closed, distance, arc_factor, merge, skin, work):
     ncurves = offsets.shape[0] - 1
     state = work.list_state
     param = work.list_param
-    total = 0.0
-    nedges = 0
-    for c in range(ncurves):
-        o = offsets[c]
-        n = offsets[c + 1] - o
-        if closed[c] and n >= 3:
-            total += _curve_length(x, o, n)[0]
-            nedges += n
-    skin_abs = skin * total / nedges if nedges > 0 else 0.0
-    # While no point moves more than skin_abs / 2, a distance drops and an edge length
-    # grows by at most skin_abs: a pair farther apart than distance min(r) + (1 + distance)
-    # skin_abs cannot reach distance min(r') (nor cross).
-    extra = (1.0 + distance) * skin_abs
     _curve_windows(x, offsets, closed, _local_turn(distance, arc_factor), work)
-    count = _list_pairs(x, offsets, closed, distance, merge, extra, work, work.list_pairs)
+    count, skin_abs = _list_pairs(x, offsets, closed, distance, merge, skin, work,
+                                  work.list_pairs)
     for p in range(m):
         work.x_ref[p, 0] = x[p, 0]
         work.x_ref[p, 1] = x[p, 1]
