@@ -114,8 +114,8 @@ class Stepper:
         self.clock[codes.C_T] = t
         self.clock[codes.C_STEP] = step
         self.clock[codes.C_DT] = dt
-        min_area = (tp.min_area if tp.min_area is not None
-                    else default_min_area(state.x, state.offsets))
+        min_area = tp.min_area if tp.min_area is not None else (
+            default_min_area(state.x, state.offsets) if tp.enabled else 0.0)  # unused if off
         self._topology = (int(tp.enabled), int(tp.split), int(tp.merge), float(tp.distance),
                           float(tp.arc_factor), float(tp.skin), int(tp.min_points),
                           float(min_area), float(tp.spacing or 0.0), float(tp.tolerance))
