@@ -722,8 +722,8 @@ def _list_pairs(x, offsets, closed, distance, merge, skin, work, out):
     box = work.edge_box
     # The edge boxes are inflated by distance r / 2; extra / 2 more is added to the boxes
     # of the runs, and to the edges' where they are compared.
-    total, nedges, wmax = _prepare_curves(x, offsets, closed, distance, 0.0,
-                                          work.point_curve, box)
+    total, nedges, _ = _prepare_curves(x, offsets, closed, distance, 0.0, work.point_curve,
+                                       box)
     if nedges == 0:
         return 0, 0.0
     skin_abs = skin * total / nedges
@@ -764,7 +764,6 @@ def _list_pairs(x, offsets, closed, distance, merge, skin, work, out):
     bucket = work.bucket
     sorted_run = work.sorted_edge
     sorted_key = work.sorted_key
-    point_curve = work.point_curve
     window = work.curve_window
     cells = work.cells
     cap = out.shape[0]
