@@ -29,7 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 FIG4A = ROOT / "cases" / "fig4a-curvature-left"
 
 #: (target relative area error, N, tolerance, lambda) of the ellipse problem; measured here.
-ELLIPSE_RUNS = ((2e-4, 64, 1e-6, 1.0), (1e-6, 900, 1e-8, 0.2))
+ELLIPSE_RUNS = ((2e-4, 64, 1e-6, 1.0), (1e-6, 850, 1e-8, 0.1))
 
 
 def _flow(*args: str) -> tuple[float, subprocess.CompletedProcess[str], float]:

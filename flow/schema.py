@@ -225,8 +225,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
                         low=0, low_open=True),
         "tolerance": Key("number", None, "choose each step by its local error: the largest "
                          "normal distance between one step and two half steps stays below "
-                         "this length (second order in time, bounded by the step (5.1); "
-                         "time.step is the first guess)", low=1e-12, high=1.0),
+                         "this length (second order in time; each half step bounded by the "
+                         "step (5.1); time.step is the first guess)", low=1e-12, high=1.0),
     },
     "topology": {
         "split": Key("bool", False, "a self-contact splits a curve into two closed curves"),

@@ -88,7 +88,8 @@ Topology = namedtuple("Topology", ["enabled", "split", "merge", "distance", "arc
 #: (0 disables), the breakdown limits ``collapse_ratio`` and ``dt_floor``, the
 #: ``constraint`` of a nonlocal law (``flow.codes.CONSTRAINT_*``), and ``tolerance``: > 0
 #: chooses each step by the local error (step doubling, see :func:`advance`), starting from
-#: ``dt_fixed`` (if > 0) and bounded by the step (5.1).
+#: ``dt_fixed`` (if > 0); each of the two half steps that advance the state is bounded by
+#: the step (5.1).
 Settings = namedtuple("Settings", ["dt_fixed", "lam", "tangential", "kappa1", "kappa2",
                                    "stop_area_ratio", "stop_stationary", "collapse_ratio",
                                    "dt_floor", "constraint", "tolerance"])
@@ -451,10 +452,11 @@ def advance(x, x_prev, work, curves, settings, law, clock, target, land_on_targe
                 first = 1 if OPEN_CURVES and curves.kind[c] == KIND_OPEN else 0
                 tau = min(tau, adaptive_step(block(work, a, b), b - a, settings.lam, first))
             if STEP_CONTROL and controlled:
-                # The step the error asked for, bounded by the stability step (5.1).
+                # The step the error asked for; the two half steps that advance the
+                # state are each bounded by the stability step (5.1).
                 if not clock[C_TRY] > 0.0:
                     clock[C_TRY] = settings.dt_fixed if settings.dt_fixed > 0.0 else tau
-                tau = min(tau, clock[C_TRY])
+                tau = min(2.0 * tau, clock[C_TRY])
         if land_on_target and t + tau > target:
             if target - t <= 1e-9 * tau:
                 # Rounding in t += tau left a sliver: the target counts as reached.

@@ -55,7 +55,8 @@ class TimeControl:
         > 0: each step is chosen by its local error, the largest normal distance between one
         step and two half steps (step doubling; the result is their Richardson
         extrapolation, second order in time), kept below ``tolerance`` (a length), starting
-        from ``step`` (if given) and bounded by the stability step (5.1); 0: the fixed or
+        from ``step`` (if given); each of the two half steps, which advance the state, is
+        bounded by the stability step (5.1) (the whole step by twice it); 0: the fixed or
         adaptive step above.
     """
 
