@@ -11,6 +11,9 @@ Two costs of numba come before the first step of a run, and neither buys flow an
 - Loading numba's array maths probes for BLAS by importing ``scipy.linalg`` (0.2 s).
   flow's kernels use no BLAS (no ``np.dot``, no ``np.linalg``), so when a compile loads the
   registries the probe is answered "no BLAS" at once.
+- Importing numba imports SciPy (~10 ms) only to check that its version suits numba's; in
+  the command's process numba is imported without it (flow imports SciPy itself where it
+  uses it, e.g. for exact solutions).
 
 A library user's process (``import flow``) is left alone: its own numba code may need both.
 """
@@ -21,13 +24,28 @@ import importlib.abc
 import sys
 
 
-class _NoScipyLinalg(importlib.abc.MetaPathFinder):
-    """Refuses ``scipy.linalg`` (and its submodules) while numba's registries load."""
+class _Refuse(importlib.abc.MetaPathFinder):
+    """Refuses a package (and its submodules) while it is on ``sys.meta_path``."""
+
+    def __init__(self, package: str, why: str) -> None:
+        self.package, self.why = package, why
 
     def find_spec(self, fullname, path, target=None):  # noqa: ARG002 - importlib API
-        if fullname == "scipy.linalg" or fullname.startswith("scipy.linalg."):
-            raise ImportError("flow's kernels use no BLAS")
+        if fullname == self.package or fullname.startswith(self.package + "."):
+            raise ImportError(self.why)
         return None
+
+
+def _import_numba() -> None:
+    """``import numba``, without the SciPy it imports only for a version check."""
+    if "numba" in sys.modules or "scipy" in sys.modules:
+        return
+    blocker = _Refuse("scipy", "numba's version check of SciPy is skipped")
+    sys.meta_path.insert(0, blocker)
+    try:
+        import numba  # noqa: F401 - imported for its side effect on sys.modules
+    finally:
+        sys.meta_path.remove(blocker)
 
 
 def fast_start() -> None:
@@ -35,6 +53,7 @@ def fast_start() -> None:
 
     Idempotent. Leaves numba as it is if its internals are not the expected ones.
     """
+    _import_numba()
     from numba.core import caching, cpu
     from numba.core.runtime import rtsys
 
@@ -57,7 +76,7 @@ def fast_start() -> None:
     def load_additional_registries(self):
         if "scipy.linalg" in sys.modules or "numba.np.arraymath" in sys.modules:
             return registries(self)
-        blocker = _NoScipyLinalg()
+        blocker = _Refuse("scipy.linalg", "flow's kernels use no BLAS")
         sys.meta_path.insert(0, blocker)
         try:
             return registries(self)

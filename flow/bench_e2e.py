@@ -4,8 +4,10 @@ Each figure is the wall time of a fresh ``flow run`` process (warm kernel cache:
 is run once first), measured from the moment the process is started:
 
 * ``fig4a``: ``cases/fig4a-curvature-left`` (N = 100, 353 snapshots) against the same run
-  with 2 snapshots; the time to the first step (``run.json``'s ``first_step_at``), the share
-  of the compiled loop (timed in process, the same run) and the cost of one snapshot;
+  with 2 snapshots, each into an empty output directory; the time to the first step
+  (``run.json``'s ``first_step_at``), the share of the compiled loop (timed in process, the
+  same run), the cost of one snapshot, and the 353 snapshots once more over an earlier run's
+  output (``--force`` first deletes its 706 files);
 * ``large``: a circle of 1e6 points, 10 steps, the initial and final snapshots; the share of
   the stepping;
 * ``ellipse``: curve shortening of the ellipse a = 2, b = 1 to t = 0.5 with the step chosen
@@ -34,7 +36,7 @@ ELLIPSE_RUNS = ((2e-4, 64, 1e-6, 1.0), (1e-6, 850, 1e-8, 0.1))
 
 def _flow(*args: str) -> tuple[float, subprocess.CompletedProcess[str], float]:
     """Run ``flow`` in a fresh process: (wall seconds, the process, epoch at its start)."""
-    command = [sys.executable, "-c", "import sys; from flow.cli import main; sys.exit(main())",
+    command = [sys.executable, "-c", "from flow.cli import entry; entry()",
                *args]
     started_epoch = time.time()
     started = time.perf_counter()
@@ -77,16 +79,22 @@ def _case(directory: Path, text: str) -> Path:
     return directory
 
 
-def fig4a(repeat: int = 3) -> dict:
+def fig4a(repeat: int = 5) -> dict:
+    """The fig4a rows: each timed process writes into an empty output directory; the 353
+    snapshots once more over the output of an earlier run (``--force``, which first moves
+    that run's 706 files aside and deletes them)."""
     rows = {}
     with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "out"
+        runs = iter(range(10**6))
         for name, extra in (("353 snapshots", []), ("2 snapshots", ["--set", "output.every=1"])):
-            args = ["run", str(FIG4A), "--output", str(out), "--force", "--quiet", *extra]
-            _flow(*args)  # warm
+            def args(out: Path, extra=extra) -> list[str]:
+                return ["run", str(FIG4A), "--output", str(out), "--quiet", *extra]
+
+            _flow(*args(Path(tmp) / f"o{next(runs)}"))  # warm
             best, first = math.inf, math.inf
             for _ in range(repeat):
-                seconds, _, epoch = _flow(*args)
+                out = Path(tmp) / f"o{next(runs)}"
+                seconds, _, epoch = _flow(*args(out))
                 record = json.loads((out / "run.json").read_text())
                 best = min(best, seconds)
                 first = min(first, record["first_step_at"] - epoch)
@@ -95,10 +103,15 @@ def fig4a(repeat: int = 3) -> dict:
             total, loop, snapshots = _loop_share(FIG4A, extra[1:] if extra else [])
             rows[name] = {"process_s": best, "first_step_s": first, "run_s": total,
                           "loop_s": loop, "loop_share": loop / total, "snapshots": snapshots}
+        replaced = Path(tmp) / "replaced"
+        _flow("run", str(FIG4A), "--output", str(replaced), "--quiet")
+        over = min(_flow("run", str(FIG4A), "--output", str(replaced), "--quiet", "--force")[0]
+                   for _ in range(repeat))
     many, few = rows["353 snapshots"], rows["2 snapshots"]
     return {"runs": rows, "ratio": many["process_s"] / few["process_s"],
             "per_snapshot_ms": 1e3 * (many["run_s"] - few["run_s"]) / (
-                many["snapshots"] - few["snapshots"])}
+                many["snapshots"] - few["snapshots"]),
+            "over_earlier_s": over}
 
 
 def large(points: int = 1_000_000, steps: int = 10) -> dict:
@@ -127,7 +140,7 @@ def ellipse() -> list[dict]:
                          "output: {every: 1}\n")
             args = ["run", str(case), "--force", "--quiet"]
             _flow(*args)  # warm
-            seconds, _, _ = _flow(*args)
+            seconds = min(_flow(*args)[0] for _ in range(3))
             area = float(read_series(case).field(-1, "area"))
             error = abs(area / math.pi - 1.0)
             rows.append({"target": target, "N": n, "tolerance": tol, "lambda": lam,
@@ -136,7 +149,17 @@ def ellipse() -> list[dict]:
     return rows
 
 
+def _bytecode() -> None:
+    """Compile flow's modules to bytecode first, as an installed package has them: where
+    ``PYTHONDONTWRITEBYTECODE`` is set (or the tree is read-only) every process would
+    otherwise compile each edited module from source again (~5-15 ms each)."""
+    import compileall
+
+    compileall.compile_dir(str(ROOT / "flow"), quiet=1)
+
+
 def run() -> dict:
+    _bytecode()
     return {"fig4a": fig4a(), "large": large(), "ellipse": ellipse()}
 
 
@@ -147,6 +170,9 @@ def report(figures: dict) -> str:
         lines.append(f"  {name:>14}: {row['process_s']:.2f} s, first step after "
                      f"{row['first_step_s']:.2f} s, loop {100 * row['loop_share']:.0f} % of the run")
     lines.append(f"  353 / 2 snapshots: {f['ratio']:.2f}x; one snapshot {f['per_snapshot_ms']:.2f} ms")
+    if "over_earlier_s" in f:
+        lines.append(f"  353 snapshots over an earlier run's output (--force): "
+                     f"{f['over_earlier_s']:.2f} s")
     g = figures["large"]
     lines.append(f"circle of {g['points']} points, {g['steps']} steps, {g['snapshots']} snapshots: "
                  f"{g['process_s']:.2f} s, stepping {100 * g['loop_share']:.0f} % of the run")

@@ -16,6 +16,7 @@ import textwrap
 import traceback
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import NoReturn
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_FAILED, EXIT_MAX_STEPS = 0, 2, 3, 4
 EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143, signal.SIGHUP: 129}
@@ -387,5 +388,44 @@ def main(argv: list[str] | None = None) -> int:
     return EXIT_BAD_INPUT
 
 
+def entry() -> NoReturn:
+    """The ``flow`` command and ``python -m flow``: :func:`main`, then a quick exit.
+
+    A process that loaded numba spends ~0.1 s tearing its interpreter down after the work is
+    done (freeing every object of numba's compiler and of LLVM), a sixth of a small run. So
+    once :func:`main` has returned (every file written and closed), the exit does what
+    CPython's own does first -- join the non-daemon threads, run the exit handlers (``atexit``,
+    ``weakref.finalize``), flush the standard streams -- and then ends the process with that
+    status, without the teardown. An exception out of :func:`main` exits the usual way.
+    """
+    try:
+        code = main()
+    except SystemExit as done:  # argparse's --help and usage errors
+        if not (done.code is None or isinstance(done.code, int)):
+            raise
+        code = done.code or 0
+    _exit_now(code)
+
+
+def _exit_now(code: int) -> NoReturn:
+    import atexit
+    import threading
+
+    shutdown = getattr(threading, "_shutdown", None)
+    run_exit_handlers = getattr(atexit, "_run_exitfuncs", None)
+    if shutdown is None or run_exit_handlers is None:  # another Python: the usual exit
+        sys.exit(code)
+    # What the interpreter's exit calls first: the threading module's exit hooks (pools of
+    # concurrent.futures end their threads there), then a join of every non-daemon thread.
+    shutdown()
+    run_exit_handlers()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe: nothing left to tell
+            pass
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

@@ -54,6 +54,7 @@ from flow.io import (
     write_vtp,
 )
 from flow.io.atomic import atomic_path, atomic_write_text
+from flow.io.background import OrderedWorker
 from flow.solver import Event, EvolveResult, Snapshot, evolve
 
 HISTORY_COLUMNS = ("time", "step", "dt", "curves", "points", "length", "area", "area_ratio",
@@ -269,9 +270,15 @@ class Output:
         Continue the files of an interrupted run (after :meth:`truncate_after`).
     area0 : float
         The total area of the initial state (the history's ``area_ratio``).
+    background : bool, default True
+        Write snapshots and events in a thread of their own, in order, while the loop steps
+        (:mod:`flow.io.background`); False writes them in the caller's thread. An error of a
+        write is raised by the next :meth:`write`, :meth:`event`, :meth:`drain` or
+        :meth:`close`; :attr:`written` and :attr:`last_step` count what was written.
     """
 
-    def __init__(self, directory: Path, case: Case, *, resume: bool, area0: float | None) -> None:
+    def __init__(self, directory: Path, case: Case, *, resume: bool, area0: float | None,
+                 background: bool = True) -> None:
         self.case = case
         self.area0 = area0
         compression = case.resolved["output"]["compression"]
@@ -292,6 +299,7 @@ class Output:
         self._layout = None
         self.written = 0
         self.last_step = 0
+        self._worker = OrderedWorker("flow-output") if background else None
 
     def truncate_after(self, time: float, state_time: float | None = None) -> None:
         """Drop everything later than ``time`` (resuming from the snapshot at ``time``).
@@ -299,6 +307,7 @@ class Output:
         A resume from a state whose snapshot is dropped (``state_time`` > ``time``) keeps the
         events up to that state: the run continues after them and does not meet them again.
         """
+        self.drain()
         self.series.truncate_after(time)
         if self.edges is not None:
             self.edges.truncate_after(time)
@@ -329,8 +338,34 @@ class Output:
         """One snapshot: its history row and curve rows first, then the VTP files.
 
         The rows come first: after a kill between the two, resume drops rows that have no
-        snapshot, whereas a snapshot without its rows could not be repaired.
+        snapshot, whereas a snapshot without its rows could not be repaired. ``snapshot``
+        must not change afterwards (the solver's snapshots own their arrays).
         """
+        if self._worker is None:
+            self._write(snapshot, wall)
+        else:
+            self._worker.submit(self._write, snapshot, wall)
+
+    def event(self, event: Event) -> None:
+        """One row of ``events.csv`` (after the snapshots written before it)."""
+        if self._worker is None:
+            self._event(event)
+        else:
+            self._worker.submit(self._event, event)
+
+    def poll(self) -> None:
+        """Rewrite the series index if it is due (when no write is pending)."""
+        if self._worker is None:
+            self.series.poll()
+        elif self._worker.idle:
+            self._worker.submit(self.series.poll)
+
+    def drain(self) -> None:
+        """Wait for the pending writes; raise the first error of one."""
+        if self._worker is not None:
+            self._worker.drain()
+
+    def _write(self, snapshot: Snapshot, wall: float) -> None:
         if self.area0 is None:
             self.area0 = snapshot.area
         curves = snapshot.curve_data
@@ -388,8 +423,7 @@ class Output:
                 "min_curvature": float(k.min()), "max_curvature": float(k.max()),
                 "omega": snapshot.omega, "wall_time": wall}
 
-    def event(self, event: Event) -> None:
-        """One row of ``events.csv``."""
+    def _event(self, event: Event) -> None:
         x1, x2 = event.point if event.point is not None else ("", "")
         self.events.append({"time": event.t, "step": event.step, "event": event.kind,
                             "parents": ";".join(str(i) for i in event.parents),
@@ -400,6 +434,7 @@ class Output:
         """``surface.vtp``: a triangulated patch of the surface over the curves' range."""
         from flow.surfaces import patch_box, surface_patch, surface_normal
 
+        self.drain()
         points, triangles = surface_patch(self.surface, patch_box(x, 0.25), max_slope=20.0)
         offsets = np.arange(0, 3 * triangles.shape[0] + 1, 3, dtype=np.int64)
         normal = surface_normal(np.ascontiguousarray(points[:, :2]), self.surface)
@@ -409,12 +444,17 @@ class Output:
                       compression=self.series.compression)
 
     def close(self) -> None:
-        """Flush and close every file (the index lists every snapshot written)."""
-        self.series.close()
-        if self.edges is not None:
-            self.edges.close()
-        for table in (self.history, self.curve_table, self.events):
-            table.close()
+        """Write what is pending, then flush and close every file (the index lists every
+        snapshot written); raise the first error of a pending write."""
+        try:
+            if self._worker is not None:
+                self._worker.close()
+        finally:
+            self.series.close()
+            if self.edges is not None:
+                self.edges.close()
+            for table in (self.history, self.curve_table, self.events):
+                table.close()
 
 
 def _differences(a: Any, b: Any, prefix: tuple = ()) -> list[tuple]:
@@ -622,7 +662,7 @@ def run_case(
 
     def stop() -> bool:
         if files is not None:
-            files.series.poll()  # the index follows the snapshots even when they are rare
+            files.poll()  # the index follows the snapshots even when they are rare
         return bool(should_stop and should_stop())
 
     try:
@@ -637,6 +677,8 @@ def run_case(
                         on_progress=progress.update, topology=case.topology,
                         check_intersections=all(case.embedded), ends=case.ends,
                         on_start=lambda: started_stepping.append(_time.time()))
+        if files is not None:
+            files.drain()  # a write error of the last snapshots is handled below
     except BaseException as err:
         if files is not None:
             try:

@@ -315,7 +315,8 @@ def check_curve(wk, n, length, area, turning, i_min, info, expected_turning, col
     return check_finite(wk, n, clock)
 
 
-@njit(cache=_CACHE, error_model="numpy")
+# nogil: the run's output thread writes the last snapshot while this loop steps.
+@njit(cache=_CACHE, error_model="numpy", nogil=True)
 def advance(x, x_prev, work, curves, settings, law, clock, target, land_on_target, max_steps,
             topology, scratch):
     """Step every curve of ``x`` in place until ``clock[C_T] >= target`` or a rule ends the run.

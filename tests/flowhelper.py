@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 #: The command line of ``flow``, to be followed by its arguments.
-FLOW = [sys.executable, "-c", "import sys; from flow.cli import main; sys.exit(main())"]
+FLOW = [sys.executable, "-c", "from flow.cli import entry; entry()"]
 
 
 def run_flow(*args: str) -> subprocess.CompletedProcess[str]:

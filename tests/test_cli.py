@@ -428,3 +428,30 @@ def test_reaching_max_steps_is_stopped_with_exit_code_4_and_resumes(tmp_path, st
     done = flow_cli("run", "small", "--quiet", "--resume", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert read_series(case).field(-1, "step") == 40
+
+
+@pytest.mark.parametrize(("argv", "code"), [(["-V"], 0), (["check", "/nonexistent/case"], 2),
+                                            (["--help"], 0), (["--no-such-option"], 2)])
+def test_the_quick_exit_keeps_the_status_the_output_and_the_exit_handlers(argv, code):
+    """`flow` (cli.entry) ends without the interpreter's teardown, after what CPython's exit
+    does first: the threads of a pool end, a non-daemon thread finishes, atexit handlers run,
+    the streams are flushed."""
+    script = ("import atexit, sys, threading, time\n"
+              "atexit.register(lambda: print('atexit ran'))\n"
+              "threading.Thread(target=lambda: (time.sleep(0.2), print('thread done'))).start()\n"
+              "from concurrent.futures import ThreadPoolExecutor\n"
+              "ThreadPoolExecutor(2).submit(time.sleep, 0.01).result()  # idle pool threads\n"
+              f"sys.argv = ['flow', *{argv!r}]\n"
+              "from flow.cli import entry\n"
+              "entry()\n"
+              "print('not reached')\n")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=120, check=False)
+    assert done.returncode == code, done.stderr
+    lines = done.stdout.splitlines()
+    assert "not reached" not in lines
+    assert lines.index("thread done") < lines.index("atexit ran")  # CPython's order
+    if argv == ["-V"]:
+        assert lines[0] == f"flow {flow.__version__}"
+    if code == 2:
+        assert done.stderr.strip()  # the one-line error made it out

@@ -1,7 +1,8 @@
 """The fast start of the ``flow`` command (``flow/_startup.py``).
 
-In the command's process a cached kernel is loaded without numba's registries, and a
-compile runs without the BLAS probe. Both must leave the results as they are.
+In the command's process a cached kernel is loaded without numba's registries, a compile
+runs without the BLAS probe, and numba is imported without SciPy. They must leave the
+results as they are.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from flow.runner import run_case
 result = run_case(sys.argv[1], ["time.end=0.01"], output=sys.argv[2], force=True, quiet=True)
 print(json.dumps({"status": result.status,
                   "registries": "numba.np.arraymath" in sys.modules,
-                  "blas": "scipy.linalg" in sys.modules}))
+                  "blas": "scipy.linalg" in sys.modules, "scipy": "scipy" in sys.modules}))
 """
 
 COMPILE = """
@@ -64,7 +65,8 @@ def test_a_fast_start_loads_the_cached_kernel_alone_and_runs_the_same(tmp_path):
     plain = run_case(CASE, SHORT, output=tmp_path / "plain", force=True, quiet=True)  # warms
     assert plain.status == "finished"
     fast = _python(RUN, str(CASE), str(tmp_path / "fast"))
-    assert fast == {"status": "finished", "registries": False, "blas": False}
+    # fig4a needs no SciPy: numba's version check of it is skipped too.
+    assert fast == {"status": "finished", "registries": False, "blas": False, "scipy": False}
     a, b = _last_snapshot(tmp_path / "plain"), _last_snapshot(tmp_path / "fast")
     assert np.array_equal(a.points, b.points)
     assert set(a.point_data.keys()) == set(b.point_data.keys())

@@ -152,7 +152,14 @@ def curve_lines(offsets: IntArray, closed: BoolArray) -> Lines:
     # np.insert before index b = after the last point of the curve that ends at b.
     connectivity = np.insert(np.arange(off[-1], dtype=np.int64), ends[flags], starts[flags])
     cell_offsets = np.concatenate([[0], ends + np.cumsum(flags)]).astype(np.int64)
-    return Lines(connectivity, cell_offsets)
+    return _frozen(Lines(connectivity, cell_offsets))
+
+
+def _frozen(lines: Lines) -> Lines:
+    """``lines`` with read-only arrays: writers check them once, not at every snapshot."""
+    lines.connectivity.flags.writeable = False
+    lines.offsets.flags.writeable = False
+    return lines
 
 
 class EdgeCells(NamedTuple):
@@ -201,10 +208,10 @@ def edge_lines(offsets: IntArray, closed: BoolArray) -> EdgeCells:
     keep = np.ones(m, dtype=bool)
     keep[starts[~flags]] = False  # an open curve has no edge 0
     edge = point[keep]
-    connectivity = np.column_stack([previous[keep], edge]).reshape(-1)
+    connectivity = np.column_stack([previous[keep], edge]).reshape(-1).copy()  # owns its data
     cell_offsets = np.arange(0, 2 * edge.size + 1, 2, dtype=np.int64)
     curve = np.repeat(np.arange(off.size - 1, dtype=np.int64), np.diff(off))[keep]
-    return EdgeCells(Lines(connectivity, cell_offsets), edge, curve)
+    return EdgeCells(_frozen(Lines(connectivity, cell_offsets)), edge, curve)
 
 
 # --------------------------------------------------------------------------- writing

@@ -48,6 +48,12 @@ def _format_cell(column: str, value: Any) -> str:
 
 
 def _csv_line(cells: Sequence[str]) -> str:
+    line = ",".join(cells)
+    # No cell that csv.writer would quote (a comma, a quote, a line break; a lone empty cell):
+    # its line is the cells joined.
+    if (line.count(",") == len(cells) - 1 and '"' not in line and "\n" not in line
+            and "\r" not in line and line):
+        return line + "\n"
     buffer = io.StringIO()
     csv.writer(buffer, lineterminator="\n").writerow(cells)
     return buffer.getvalue()
@@ -116,6 +122,7 @@ class HistoryWriter:
             if not isinstance(c, str) or not c or "\n" in c or "\r" in c:
                 raise ValueError(f"history column name {c!r}: must be a non-empty one-line str")
         self._path.parent.mkdir(parents=True, exist_ok=True)
+        self._column_set = frozenset(self._columns)
         self._header = _csv_line(self._columns)
         if resume and self._path.exists():
             lines = _complete_lines(self._path)
@@ -158,9 +165,9 @@ class HistoryWriter:
         """
         if self._file is None:
             raise ValueError(f"{self._path}: the history writer is closed")
-        missing = [c for c in self._columns if c not in row]
-        unknown = [c for c in row if c not in self._columns]
-        if missing or unknown:
+        if row.keys() != self._column_set:
+            missing = [c for c in self._columns if c not in row]
+            unknown = [c for c in row if c not in self._columns]
             raise ValueError(f"history row: missing columns {missing}, unknown columns {unknown}")
         self._file.write(_csv_line([_format_cell(c, row[c]) for c in self._columns]))
         self._file.flush()

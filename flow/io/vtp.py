@@ -154,6 +154,11 @@ def _lz4_block() -> Any:
     return lz4.block
 
 
+#: LZ4's shortest input that it may compress (``LZ4_minLength``, MFLIMIT + 1): below it a
+#: block is its literals alone.
+_LZ4_MIN_LENGTH = 13
+
+
 def _compressor(compression: str, level: int | None) -> Callable[[memoryview], bytes] | None:
     if compression == "none":
         return None
@@ -168,9 +173,16 @@ def _compressor(compression: str, level: int | None) -> Callable[[memoryview], b
         acceleration = 1 if level is None else level
         if acceleration < 1:
             raise ValueError(f"lz4 acceleration {level!r}: must be >= 1")
-        return lambda block: block_api.compress(
-            block, mode="fast", acceleration=acceleration, store_size=False
-        )
+        compress = block_api.compress
+
+        def lz4_block(block: memoryview) -> bytes:
+            if len(block) < _LZ4_MIN_LENGTH:
+                # LZ4 writes so short an input as one run of literals: the same bytes, without
+                # a C call that releases and retakes the GIL (the field data of every file).
+                return bytes((len(block) << 4,)) + block
+            return compress(block, mode="fast", acceleration=acceleration, store_size=False)
+
+        return lz4_block
     raise ValueError(
         f"compression {compression!r}: must be one of {', '.join(map(repr, COMPRESSIONS))}"
     )
@@ -326,6 +338,12 @@ def _field_value(name: str, value: Any) -> npt.NDArray[Any] | list[str]:
     )
 
 
+#: ``Lines`` that :func:`check_lines` accepted, by identity, with the number of points they
+#: were checked for: a series writes the same cells snapshot after snapshot. Only ``Lines``
+#: of read-only arrays that own their data are kept (they cannot change afterwards).
+_ACCEPTED: dict[int, tuple[Lines, int]] = {}
+
+
 def check_lines(lines: tuple[Any, Any], n_points: int) -> Lines:
     """Validate ``(connectivity, offsets)`` for ``n_points`` points; return them as int64.
 
@@ -335,6 +353,9 @@ def check_lines(lines: tuple[Any, Any], n_points: int) -> Lines:
         Wrong shapes, offsets that do not start at 0, decrease or do not end at ``len(connectivity)``,
         or a point id outside ``0..n_points-1``.
     """
+    accepted = _ACCEPTED.get(id(lines))
+    if accepted is not None and accepted[0] is lines and accepted[1] == n_points:
+        return lines
     if not isinstance(lines, tuple | list) or len(lines) != 2:
         raise ValueError(f"lines: {type(lines).__name__}: must be a pair (connectivity, offsets)")
     connectivity, offsets = lines
@@ -357,6 +378,13 @@ def check_lines(lines: tuple[Any, Any], n_points: int) -> Lines:
             f"lines connectivity: point ids in [{conn.min()}, {conn.max()}]: "
             f"must be in [0, {n_points - 1}] for {n_points} points"
         )
+    if (isinstance(lines, Lines) and conn is lines.connectivity and off is lines.offsets
+            and not (conn.flags.writeable or off.flags.writeable)
+            and conn.base is None and off.base is None):
+        if len(_ACCEPTED) >= 16:
+            _ACCEPTED.clear()
+        _ACCEPTED[id(lines)] = (lines, n_points)
+        return lines
     return Lines(conn, off)
 
 
