@@ -344,7 +344,8 @@ class Output:
         if self._worker is None:
             self._write(snapshot, wall)
         else:
-            self._worker.submit(self._write, snapshot, wall)
+            nbytes = snapshot.x.nbytes + sum(a.nbytes for a in snapshot.fields.values())
+            self._worker.submit(self._write, snapshot, wall, nbytes=nbytes)
 
     def event(self, event: Event) -> None:
         """One row of ``events.csv`` (after the snapshots written before it)."""

@@ -53,6 +53,25 @@ def test_the_first_error_reaches_the_caller_once_and_later_calls_are_dropped():
     assert ran == [1]
 
 
+@pytest.mark.parametrize(("nbytes", "most"), [(10, 3), (80, 1)])
+def test_calls_wait_for_room_by_count_and_by_bytes(nbytes, most):
+    """At most `depth` unfinished calls, and no more than fit the byte budget (but one)."""
+    worker = OrderedWorker("test-worker", depth=3, budget=100)
+    pending = []
+    gate = threading.Event()
+
+    def call():
+        gate.wait(0.05)  # slow calls: the caller runs ahead and has to wait for room
+        pending.append(worker._pending)
+
+    for _ in range(12):
+        worker.submit(call, nbytes=nbytes)
+    gate.set()
+    worker.close()
+    assert len(pending) == 12
+    assert max(pending) == most
+
+
 def test_a_worker_never_used_starts_no_thread():
     before = threading.active_count()
     worker = OrderedWorker("test-worker")

@@ -28,9 +28,14 @@ class OrderedWorker:
     ----------
     name : str
         Name of the thread (shown by debuggers and ``py-spy``).
-    depth : int, default 2
-        Calls that may wait; :meth:`submit` blocks beyond, which bounds the memory the waiting
-        snapshots hold.
+    depth : int, default 3
+        Calls submitted and not yet finished (the one running included); :meth:`submit`
+        blocks beyond.
+    budget : int, default 256 MiB
+        Bytes that the unfinished calls may hold (each :meth:`submit` says its ``nbytes``):
+        :meth:`submit` also blocks while they would exceed it, though one call is always let
+        through. Snapshots of millions of points then wait one at a time, as with a writer
+        in the caller's thread plus one, instead of ``depth`` of them.
     switch_interval : float, default 0.001
         While the thread lives, the interpreter's switch interval is at most this many seconds
         (``sys.setswitchinterval``; restored by :meth:`close`). At CPython's 5 ms a caller
@@ -44,9 +49,15 @@ class OrderedWorker:
     main thread has ended.
     """
 
-    def __init__(self, name: str, depth: int = 2, switch_interval: float = 0.001) -> None:
-        self._calls: queue.Queue[tuple[Callable[..., Any], tuple[Any, ...]] | None] = (
-            queue.Queue(maxsize=max(1, int(depth))))
+    def __init__(self, name: str, depth: int = 3, budget: int = 1 << 28,
+                 switch_interval: float = 0.001) -> None:
+        self._calls: queue.Queue[tuple[Callable[..., Any], tuple[Any, ...], int] | None] = (
+            queue.Queue())
+        self._depth = max(1, int(depth))
+        self._budget = int(budget)
+        self._room = threading.Condition()
+        self._pending = 0  # calls submitted and not finished
+        self._pending_bytes = 0
         self._error: BaseException | None = None
         self._dropped = False  # set by the first error: the calls after it are not run
         self._closed = False
@@ -60,8 +71,9 @@ class OrderedWorker:
         """True when every call submitted has run."""
         return self._calls.unfinished_tasks == 0
 
-    def submit(self, fn: Callable[..., Any], *args: Any) -> None:
-        """Queue ``fn(*args)``; raise the error of an earlier call, if any (nothing queued)."""
+    def submit(self, fn: Callable[..., Any], *args: Any, nbytes: int = 0) -> None:
+        """Queue ``fn(*args)``, which holds ``nbytes`` until it has run; raise the error of an
+        earlier call, if any (then nothing is queued)."""
         self._raise()
         if self._closed:
             raise ValueError(f"{self._name}: the worker is closed")
@@ -70,7 +82,13 @@ class OrderedWorker:
             sys.setswitchinterval(min(self._previous_interval, self._switch_interval))
             self._thread = threading.Thread(target=self._work, name=self._name, daemon=False)
             self._thread.start()
-        self._calls.put((fn, args))
+        with self._room:
+            while self._pending and (self._pending >= self._depth
+                                     or self._pending_bytes + nbytes > self._budget):
+                self._room.wait()
+            self._pending += 1
+            self._pending_bytes += nbytes
+        self._calls.put((fn, args, nbytes))
 
     def drain(self) -> None:
         """Wait until every call submitted has run; raise the first error of one."""
@@ -103,14 +121,19 @@ class OrderedWorker:
                 if not main.is_alive():  # the interpreter is exiting and nothing is left
                     return
                 continue
+            if call is None:
+                self._calls.task_done()
+                return
+            fn, args, nbytes = call
             try:
-                if call is None:
-                    return
-                fn, args = call
                 if self._error is None and not self._dropped:
                     fn(*args)
             except BaseException as err:  # kept for the caller's thread, raised there
                 self._error = err
                 self._dropped = True
             finally:
+                with self._room:
+                    self._pending -= 1
+                    self._pending_bytes -= nbytes
+                    self._room.notify_all()
                 self._calls.task_done()
