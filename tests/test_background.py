@@ -62,7 +62,7 @@ def test_calls_wait_for_room_by_count_and_by_bytes(nbytes, most):
 
     def call():
         gate.wait(0.05)  # slow calls: the caller runs ahead and has to wait for room
-        pending.append(worker._pending)
+        pending.append(worker._pending)  # this call and those waiting behind it
 
     for _ in range(12):
         worker.submit(call, nbytes=nbytes)

@@ -14,9 +14,9 @@ raised in the caller's thread by the next :meth:`OrderedWorker.submit`, :meth:`d
 
 from __future__ import annotations
 
-import queue
 import sys
 import threading
+from collections import deque
 from collections.abc import Callable
 from typing import Any
 
@@ -51,25 +51,26 @@ class OrderedWorker:
 
     def __init__(self, name: str, depth: int = 3, budget: int = 1 << 28,
                  switch_interval: float = 0.001) -> None:
-        self._calls: queue.Queue[tuple[Callable[..., Any], tuple[Any, ...], int] | None] = (
-            queue.Queue())
+        self._name = name
         self._depth = max(1, int(depth))
         self._budget = int(budget)
-        self._room = threading.Condition()
-        self._pending = 0  # calls submitted and not finished
+        self._switch_interval = float(switch_interval)
+        self._previous_interval: float | None = None
+        # One condition guards the calls waiting, the count and bytes of the unfinished ones
+        # (waiting or running), and wakes whoever waits on a change of them.
+        self._state = threading.Condition()
+        self._calls: deque[tuple[Callable[..., Any], tuple[Any, ...], int] | None] = deque()
+        self._pending = 0
         self._pending_bytes = 0
         self._error: BaseException | None = None
         self._dropped = False  # set by the first error: the calls after it are not run
         self._closed = False
-        self._name = name
-        self._switch_interval = float(switch_interval)
-        self._previous_interval: float | None = None
         self._thread: threading.Thread | None = None  # started by the first call
 
     @property
     def idle(self) -> bool:
         """True when every call submitted has run."""
-        return self._calls.unfinished_tasks == 0
+        return self._pending == 0
 
     def submit(self, fn: Callable[..., Any], *args: Any, nbytes: int = 0) -> None:
         """Queue ``fn(*args)``, which holds ``nbytes`` until it has run; raise the error of an
@@ -82,17 +83,20 @@ class OrderedWorker:
             sys.setswitchinterval(min(self._previous_interval, self._switch_interval))
             self._thread = threading.Thread(target=self._work, name=self._name, daemon=False)
             self._thread.start()
-        with self._room:
+        with self._state:
             while self._pending and (self._pending >= self._depth
                                      or self._pending_bytes + nbytes > self._budget):
-                self._room.wait()
+                self._state.wait()
             self._pending += 1
             self._pending_bytes += nbytes
-        self._calls.put((fn, args, nbytes))
+            self._calls.append((fn, args, nbytes))
+            self._state.notify_all()
 
     def drain(self) -> None:
         """Wait until every call submitted has run; raise the first error of one."""
-        self._calls.join()
+        with self._state:
+            while self._pending:
+                self._state.wait()
         self._raise()
 
     def close(self) -> None:
@@ -100,7 +104,9 @@ class OrderedWorker:
         if not self._closed:
             self._closed = True
             if self._thread is not None:
-                self._calls.put(None)
+                with self._state:
+                    self._calls.append(None)
+                    self._state.notify_all()
                 self._thread.join()
                 if self._previous_interval is not None:
                     sys.setswitchinterval(self._previous_interval)
@@ -115,14 +121,12 @@ class OrderedWorker:
     def _work(self) -> None:
         main = threading.main_thread()
         while True:
-            try:
-                call = self._calls.get(timeout=0.25)
-            except queue.Empty:
-                if not main.is_alive():  # the interpreter is exiting and nothing is left
-                    return
-                continue
+            with self._state:
+                while not self._calls:
+                    if not self._state.wait(timeout=0.25) and not main.is_alive():
+                        return  # the interpreter is exiting and nothing is left
+                call = self._calls.popleft()
             if call is None:
-                self._calls.task_done()
                 return
             fn, args, nbytes = call
             try:
@@ -132,8 +136,7 @@ class OrderedWorker:
                 self._error = err
                 self._dropped = True
             finally:
-                with self._room:
+                with self._state:
                     self._pending -= 1
                     self._pending_bytes -= nbytes
-                    self._room.notify_all()
-                self._calls.task_done()
+                    self._state.notify_all()
