@@ -17,6 +17,7 @@ is run once first), measured from the moment the process is started:
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import subprocess
@@ -85,7 +86,7 @@ def fig4a(repeat: int = 5) -> dict:
     that run's 706 files aside and deletes them)."""
     rows = {}
     with tempfile.TemporaryDirectory() as tmp:
-        runs = iter(range(10**6))
+        runs = itertools.count()
         for name, extra in (("353 snapshots", []), ("2 snapshots", ["--set", "output.every=1"])):
             def args(out: Path, extra=extra) -> list[str]:
                 return ["run", str(FIG4A), "--output", str(out), "--quiet", *extra]
