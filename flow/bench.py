@@ -78,7 +78,7 @@ def time_loop(curves: list[FloatArray], steps: int, repeat: int = 3) -> tuple[fl
     best = math.inf
     x = None
     for _ in range(max(repeat, 1)):
-        stepper = Stepper(State.from_curves(curves), law, tangential, control)
+        stepper = Stepper(State.from_curves(curves), law, tangential, control, loop="inlined")
         started = time.perf_counter()
         status = stepper.advance(math.inf, False, steps)
         seconds = time.perf_counter() - started
@@ -257,7 +257,8 @@ def run_topology_benchmark(points: int = 2000, steps: int = 300, repeat: int = 3
     def loop(control: TimeControl, topology: TopologyControl, count: int) -> float:
         best = math.inf
         for _ in range(max(repeat, 1)):
-            stepper = Stepper(state(), law, tangential, control, topology=topology)
+            stepper = Stepper(state(), law, tangential, control, topology=topology,
+                              loop="inlined")
             stepper.advance(math.inf, False, 2)  # compiled, contacts listed once
             first = stepper.step
             started = time.process_time()

@@ -20,6 +20,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import os
 import subprocess
 import sys
 import tempfile
@@ -35,13 +36,15 @@ FIG4A = ROOT / "cases" / "fig4a-curvature-left"
 ELLIPSE_RUNS = ((2e-4, 64, 1e-6, 1.0), (1e-6, 850, 1e-8, 0.1))
 
 
-def _flow(*args: str) -> tuple[float, subprocess.CompletedProcess[str], float]:
+def _flow(*args: str, env: dict | None = None
+          ) -> tuple[float, subprocess.CompletedProcess[str], float]:
     """Run ``flow`` in a fresh process: (wall seconds, the process, epoch at its start)."""
     command = [sys.executable, "-c", "from flow.cli import entry; entry()",
                *args]
     started_epoch = time.time()
     started = time.perf_counter()
-    done = subprocess.run(command, capture_output=True, text=True, check=False)
+    done = subprocess.run(command, capture_output=True, text=True, check=False,
+                          env=None if env is None else {**os.environ, **env})
     seconds = time.perf_counter() - started
     if done.returncode != 0:
         raise RuntimeError(f"flow {' '.join(args)} failed: {done.stderr.strip()}")
@@ -150,6 +153,48 @@ def ellipse() -> list[dict]:
     return rows
 
 
+#: Two laws of structures that no kernel cache holds yet: fig4a with ``w(nu)`` of these.
+NEW_LAWS = ("1 + 0.25*cos(3*nu)*sin(nu)**2", "1 + 0.25*sin(3*nu)*cos(nu)**2")
+
+
+def new_law(timeout: float = 300.0) -> dict:
+    """The first run of a law of a new structure (fig4a with ``w(nu)`` of :data:`NEW_LAWS`)
+    in a kernel cache of its own, where the generic loop has been compiled (``flow warm``
+    compiles it): the time to the first step, the whole process, when the process in the
+    background has compiled the law's own loop (from the start of the run), and the next
+    run of the law (in its own loop). Then another new law with ``FLOW_LOOP=inlined``: its
+    own loop compiled before the first step, as flow did before it had the generic loop.
+    """
+    from flow.codegen import COMPILED
+
+    with tempfile.TemporaryDirectory() as tmp:
+        cache = Path(tmp) / "cache"
+        runs = itertools.count()
+
+        def run(w: str | None, loop: str) -> tuple[float, float, float]:
+            out = Path(tmp) / f"o{next(runs)}"
+            law = ["--set", "velocity.law=anisotropic", "--set", f"velocity.w={w}"] if w else []
+            seconds, _, epoch = _flow("run", str(FIG4A), "--output", str(out), "--quiet", *law,
+                                      env={"FLOW_CACHE_DIR": str(cache), "FLOW_LOOP": loop})
+            first = json.loads((out / "run.json").read_text())["first_step_at"] - epoch
+            return seconds, first, epoch
+
+        run(None, "generic")  # compiles the generic loop of fig4a's parts
+        before = set(cache.glob(f"kernels/*/{COMPILED}"))
+        seconds, first, epoch = run(NEW_LAWS[0], "auto")
+        deadline = time.monotonic() + timeout
+        while not (done := set(cache.glob(f"kernels/*/{COMPILED}")) - before):
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"no loop compiled in the background within {timeout} s")
+            time.sleep(0.05)
+        ready = done.pop().stat().st_mtime - epoch
+        following = run(NEW_LAWS[0], "auto")[0]
+        inlined, inlined_first, _ = run(NEW_LAWS[1], "inlined")
+    return {"generic": {"w": NEW_LAWS[0], "process_s": seconds, "first_step_s": first,
+                        "own_loop_ready_s": ready, "next_run_s": following},
+            "inlined": {"w": NEW_LAWS[1], "process_s": inlined, "first_step_s": inlined_first}}
+
+
 def _bytecode() -> None:
     """Compile flow's modules to bytecode first, as an installed package has them: where
     ``PYTHONDONTWRITEBYTECODE`` is set (or the tree is read-only) every process would
@@ -161,7 +206,7 @@ def _bytecode() -> None:
 
 def run() -> dict:
     _bytecode()
-    return {"fig4a": fig4a(), "large": large(), "ellipse": ellipse()}
+    return {"fig4a": fig4a(), "large": large(), "ellipse": ellipse(), "new_law": new_law()}
 
 
 def report(figures: dict) -> str:
@@ -182,4 +227,12 @@ def report(figures: dict) -> str:
         lines.append(f"  area error {row['area_error']:.2e} (target {row['target']:.0e}): "
                      f"N = {row['N']}, tolerance {row['tolerance']:.0e}, lambda "
                      f"{row['lambda']}, {row['steps']} steps, whole process {row['process_s']:.2f} s")
+    if "new_law" in figures:
+        g, i = figures["new_law"]["generic"], figures["new_law"]["inlined"]
+        lines += ["fig4a with a law of a new structure (w = ...), first run, generic loop warm:",
+                  f"  generic loop first: first step after {g['first_step_s']:.2f} s, whole "
+                  f"process {g['process_s']:.2f} s; its own loop compiled in the background "
+                  f"after {g['own_loop_ready_s']:.1f} s; the next run {g['next_run_s']:.2f} s",
+                  f"  FLOW_LOOP=inlined: first step after {i['first_step_s']:.2f} s, whole "
+                  f"process {i['process_s']:.2f} s"]
     return "\n".join(lines)

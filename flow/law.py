@@ -20,30 +20,30 @@ CONSTRAINED = True
 
 
 @njit(cache=True, error_model="numpy")
-def law_w(x1, x2, nu, k, t, L, A, prm, img, box):
+def law_w(x1, x2, nu, k, t, L, A, law):
     return 1.0
 
 
 @njit(cache=True, error_model="numpy")
-def law_f(x1, x2, nu, t, L, A, prm, img, box):
+def law_f(x1, x2, nu, t, L, A, law):
     return 0.0
 
 
 @njit(cache=True, error_model="numpy")
-def shape_phi(k, prm):
+def shape_phi(k, law):
     return 1.0
 
 
 @njit(cache=True, error_model="numpy")
-def shape_dphi(k, prm):
+def shape_dphi(k, law):
     return 0.0
 
 
 @njit(cache=True, error_model="numpy")
-def end_position(slot, t, prm):
+def end_position(slot, t, law):
     return math.nan, math.nan
 
 
 @njit(cache=True, error_model="numpy")
-def end_velocity(slot, t, prm):
+def end_velocity(slot, t, law):
     return math.nan, math.nan

@@ -497,6 +497,9 @@ class Progress:
         self.start = _time.perf_counter()
         self.last = self.start if not interactive else 0.0
         self.drawn = False
+        # (wall time, fraction) when progress was first seen: the ETA is the rate since then
+        # (not since the start, which includes loading and any compile).
+        self.origin: tuple[float, float] | None = None
 
     def fraction(self, t: float, ratio: float) -> float | None:
         """The fraction of the run done, or None when no rule predicts the end."""
@@ -517,10 +520,15 @@ class Progress:
         elapsed = now - self.start
         done = self.fraction(t, ratio)
         if done is not None and done > 0.0:
-            eta = elapsed * (1.0 - done) / done
-            text = (f"t = {t:.6g}  step {step}  {100 * done:5.1f} %  ETA {eta:6.1f} s"
+            if self.origin is None:
+                self.origin = (now, done)
+            since, first = self.origin
+            # An ETA once 1 % more is done: before that the rate says nothing yet.
+            eta = (f"  ETA {(now - since) * (1.0 - done) / (done - first):6.1f} s"
+                   if done - first >= 0.01 else "")
+            text = (f"t = {t:.6g}  step {step}  {100 * done:5.1f} %{eta}"
                     if not self.interactive else
-                    f"[{'#' * int(30 * done):<30}] t = {t:.6g}  step {step}  ETA {eta:6.1f} s")
+                    f"[{'#' * int(30 * done):<30}] t = {t:.6g}  step {step}{eta}")
         else:
             text = f"t = {t:.6g}  step {step}  {elapsed:6.1f} s"
         if self.interactive:

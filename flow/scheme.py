@@ -13,8 +13,10 @@ kernels from the template ``scheme_open`` next to it. Imported as
 ``flow.scheme`` it runs the default law of :mod:`flow.law` (curve shortening, uniform
 shape function) and is tested as itself; :mod:`flow.codegen` copies this file unchanged
 into a generated package next to a generated ``law`` module, so that numba compiles the
-loop with direct calls of the law and caches it (numba cannot cache a function that takes
-compiled functions as arguments, numba issue #2956).
+loop with direct calls of the law, inlined, and caches it (numba cannot cache a function
+that takes compiled functions as arguments, numba issue #2956). The generic loop of
+:mod:`flow.codegen` is this template next to a ``law`` module that calls the law's C
+functions through ``LawData.fns`` instead: one compiled loop for every law, slower per call.
 
 Inputs are grouped in named records (:data:`Curves`, :data:`Settings`, :data:`LawData`);
 the work arrays of curve ``c`` are the ``(NWORK, N_c)`` block
@@ -95,8 +97,10 @@ Settings = namedtuple("Settings", ["dt_fixed", "lam", "tangential", "kappa1", "k
                                    "dt_floor", "constraint", "tolerance"])
 
 #: What the law reads besides the curve: run-time parameters ``prm`` (float64), image
-#: channels ``img`` (channels, ny, nx) and the rectangle ``box`` they cover.
-LawData = namedtuple("LawData", ["prm", "img", "box"])
+#: channels ``img`` (channels, ny, nx) and the rectangle ``box`` they cover; ``fns``: the
+#: law's compiled C functions for the generic loop, whose law module calls them through
+#: these pointers (``()`` for a loop compiled with its law, :mod:`flow.codegen`).
+LawData = namedtuple("LawData", ["prm", "img", "box", "fns"], defaults=((),))
 
 
 def make_work(m: int) -> np.ndarray:
@@ -156,7 +160,6 @@ def compute_velocities(x, wk, t, settings, law):
                 info = i
             alpha[i] = -(beta[ip] - beta[i]) / (r_dual[i] * k_dual[i])
     else:
-        prm = law.prm
         phi = wk[PHI]
         psi = wk[PSI]
         f_term = wk[F_TERM]
@@ -164,7 +167,7 @@ def compute_velocities(x, wk, t, settings, law):
         for i in range(n):
             ip = i + 1 if i < n - 1 else 0
             psi[i] = (beta[ip] - beta[i]) / r_dual[i]
-        omega, sum_phi, sum_f = shape_terms(wk, n, 0, length, settings, prm)
+        omega, sum_phi, sum_f = shape_terms(wk, n, 0, length, settings, law)
         ratio = sum_f / sum_phi  # <f> / <phi>
         mean_phi_r = sum_phi / n  # L <phi> / N
         partial = 0.0
@@ -178,7 +181,7 @@ def compute_velocities(x, wk, t, settings, law):
         c = -weighted / length
         phi_dual = wk[PHI_DUAL]
         for i in range(n):
-            phi_dual[i] = shape_phi(k_dual[i], prm)
+            phi_dual[i] = shape_phi(k_dual[i], law)
             alpha[i] = (c + psi[i]) / phi_dual[i]
     return length, area, turning, i_min, omega, info
 

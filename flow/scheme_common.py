@@ -46,25 +46,24 @@ def normal_velocities(x, wk, t, length, area, law, first):
     ``F*_i = F(x_i, nu*_i)`` and ``beta*_i = w*_i k*_i + F*_i`` at point ``i``.
     """
     n = x.shape[0]
-    prm, img, box = law.prm, law.img, law.box
     for i in range(n):
         if i >= first:
             j = i - 1 if i > 0 else n - 1
             xm1 = 0.5 * (x[j, 0] + x[i, 0])
             xm2 = 0.5 * (x[j, 1] + x[i, 1])
             nu, k = wk[NU, i], wk[K, i]
-            wk[BETA, i] = (law_w(xm1, xm2, nu, k, t, length, area, prm, img, box) * k
-                           + law_f(xm1, xm2, nu, t, length, area, prm, img, box))
+            wk[BETA, i] = (law_w(xm1, xm2, nu, k, t, length, area, law) * k
+                           + law_f(xm1, xm2, nu, t, length, area, law))
         nu_dual, k_dual = wk[NU_DUAL, i], wk[K_DUAL, i]
-        wd = law_w(x[i, 0], x[i, 1], nu_dual, k_dual, t, length, area, prm, img, box)
-        fd = law_f(x[i, 0], x[i, 1], nu_dual, t, length, area, prm, img, box)
+        wd = law_w(x[i, 0], x[i, 1], nu_dual, k_dual, t, length, area, law)
+        fd = law_f(x[i, 0], x[i, 1], nu_dual, t, length, area, law)
         wk[W_DUAL, i] = wd
         wk[F_DUAL, i] = fd
         wk[BETA_DUAL, i] = wd * k_dual + fd
 
 
 @njit(cache=_CACHE, error_model="numpy")
-def shape_terms(wk, n, first, length, settings, prm):
+def shape_terms(wk, n, first, length, settings, law):
     """``phi(k_i)`` and ``f_i`` on the edges ``first..n-1`` into ``wk``, and ``omega``.
 
     Returns ``(omega, sum_i phi(k_i) r_i, sum_i f_i r_i)``. The row PSI must hold
@@ -83,9 +82,9 @@ def shape_terms(wk, n, first, length, settings, prm):
         im = i - 1 if i > 0 else n - 1
         r, k = wk[R, i], wk[K, i]
         d2beta = (wk[PSI, i] - wk[PSI, im]) / r
-        ph = shape_phi(k, prm)
+        ph = shape_phi(k, law)
         kb = k * wk[BETA, i]
-        f = (d2beta + k * kb) * shape_dphi(k, prm) - kb * ph
+        f = (d2beta + k * kb) * shape_dphi(k, law) - kb * ph
         wk[PHI, i] = ph
         wk[F_TERM, i] = f
         sum_kbeta += kb * r

@@ -134,7 +134,7 @@ def end_motion(wk, end, p, x, t, beta_dual, law):
     if cond == END_FIXED:
         return 0.0, 0.0
     if cond == END_MOVING:
-        v1, v2 = end_velocity(int(end[E_SLOT]), t, law.prm)
+        v1, v2 = end_velocity(int(end[E_SLOT]), t, law)
         return v1 * t1 + v2 * t2, -v1 * t2 + v2 * t1
     q1, q2 = wall_normal(end, x[p, 0], x[p, 1])
     return -beta_dual * (-t2 * q1 + t1 * q2) / (t1 * q1 + t2 * q2), beta_dual
@@ -163,7 +163,6 @@ def compute_velocities_open(x, wk, t, settings, law, ends):
     k_dual = wk[K_DUAL]
     beta = wk[BETA]
     alpha = wk[ALPHA]
-    prm = law.prm
     length, area, i_min = polyline_geometry(x, r, wk[TX], wk[TY], nu)
     for i in range(1, m):
         nu_dual[i] = 0.5 * (nu[i] + nu[i + 1])
@@ -203,9 +202,9 @@ def compute_velocities_open(x, wk, t, settings, law, ends):
         psi[m] = 0.0 if slide1 else psi[m - 1]
         phi[0] = 0.0
         f_term[0] = 0.0
-        omega, sum_phi, sum_f = shape_terms(wk, n, 1, length, settings, prm)
-        start = shape_phi(k_dual[0], prm) * alpha0
-        jump = shape_phi(k_dual[m], prm) * alpha1 - start
+        omega, sum_phi, sum_f = shape_terms(wk, n, 1, length, settings, law)
+        start = shape_phi(k_dual[0], law) * alpha0
+        jump = shape_phi(k_dual[m], law) * alpha1 - start
         ratio = (sum_f + jump) / sum_phi  # <f>/<phi> + J / (L <phi>)
         mean_phi_r = sum_phi / m  # L <phi> / N
         partial = start
@@ -214,8 +213,8 @@ def compute_velocities_open(x, wk, t, settings, law, ends):
             partial += (ratio * phi[i] * r[i] - f_term[i] * r[i]
                         + (mean_phi_r - phi[i] * r[i]) * omega)
             psi[i] = partial
-            alpha[i] = partial / shape_phi(k_dual[i], prm)
-        psi[m] = shape_phi(k_dual[m], prm) * alpha1
+            alpha[i] = partial / shape_phi(k_dual[i], law)
+        psi[m] = shape_phi(k_dual[m], law) * alpha1
     alpha[0] = alpha0
     alpha[m] = alpha1
     return length, area, turning, i_min, omega
@@ -247,7 +246,7 @@ def end_rows(wk, end, last, n, x, tau, t, law, rows, col):
             c1 = end[E_P1]
             c2 = end[E_P2]
         else:
-            c1, c2 = end_position(int(end[E_SLOT]), t + tau, law.prm)
+            c1, c2 = end_position(int(end[E_SLOT]), t + tau, law)
         rows[col, 0] = 1.0
         rows[col, 1] = 0.0
         rows[col + 1, 0] = 0.0

@@ -9,6 +9,7 @@ reports snapshots and events, and turns status codes into results.
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING
 
@@ -70,6 +71,11 @@ class Stepper:
         an open curve without them has two fixed ends. Each must hold at time ``t`` (a
         ``ValueError`` says which does not); the end points are then put exactly onto
         their conditions.
+    loop : {"auto", "inlined", "generic"}, optional
+        Which compiled loop runs the law (:func:`flow.codegen.load_kernel`; default
+        ``$FLOW_LOOP``, else ``"auto"``). With ``"auto"`` a new law starts in the generic
+        loop while a process in the background compiles its own, which the stepper takes
+        over between two calls of the loop once it is ready; the numbers are the same.
 
     Raises
     ------
@@ -84,7 +90,8 @@ class Stepper:
                  area0: npt.ArrayLike | None = None, turning: npt.ArrayLike | None = None,
                  length0: npt.ArrayLike | None = None,
                  topology: TopologyControl | None = None,
-                 ends: Mapping[int, Sequence[End]] | Sequence | None = None) -> None:
+                 ends: Mapping[int, Sequence[End]] | Sequence | None = None,
+                 loop: str | None = None) -> None:
         from flow.ends import ends_by_curve
 
         self.law = law
@@ -104,6 +111,7 @@ class Stepper:
         self._slots = {id(e): s for s, e in enumerate(moving)}
         self._moving = [(e.x1, e.x2) for e in moving]
         self._time_control = time_control
+        self._loop = loop
         from flow.solver import TopologyControl
         from flow.topology_work import default_min_area, make_contact_work
 
@@ -135,7 +143,9 @@ class Stepper:
                                   ends=self._moving, open_curves=open_curves,
                                   topology=bool(self.topology_control.enabled),
                                   step_control=tc.tolerance > 0.0,
-                                  constrained=law.constraint != "none")
+                                  constrained=law.constraint != "none", loop=self._loop)
+        self._marked = self.kernel.ready
+        self._own_started = False
         self.open_curves = open_curves
         loop = self.kernel.module
         # Fixed scalar types: each new type combination would be a new compiled signature.
@@ -146,7 +156,45 @@ class Stepper:
             float(tc.min_step), int(codes.CONSTRAINTS[law.constraint]), float(tc.tolerance))
         self.law_data = loop.LawData(np.ascontiguousarray(self.kernel.parameters, dtype=float),
                                      np.ascontiguousarray(law.image, dtype=float),
-                                     np.ascontiguousarray(law.box, dtype=float))
+                                     np.ascontiguousarray(law.box, dtype=float),
+                                     self.kernel.pointers)
+
+    def _records(self, module) -> tuple:
+        """``(curves, settings, law_data, topology)`` of this state for another loop module
+        (the same arrays in that module's record types; no pointers for a law's own loop)."""
+        law = module.LawData(*self.law_data[:3])
+        return (module.Curves(*self.curves), module.Settings(*self.settings), law,
+                module.Topology(*self.topology))
+
+    def _start_own_loop(self) -> None:
+        """Have a process in the background compile the law's own loop (the generic one runs)."""
+        import numba
+
+        from flow.codegen import compile_in_background, own_kernel
+
+        own = own_kernel(self.kernel)
+        curves, settings, law, topology = self._records(own.module)
+        typeof = numba.typeof
+        compile_in_background(self.kernel, {
+            "evaluate": tuple(typeof(a) for a in (self.x, self.work, curves, settings, law,
+                                                   0.0)),
+            "advance": tuple(typeof(a) for a in (self.x, self.x_prev, self.work, curves,
+                                                  settings, law, self.clock, 0.0, True, 0,
+                                                  topology, self.scratch)),
+        })
+        self._own_started = True
+
+    def _take_own_loop(self) -> None:
+        """Run the law's own loop from now on, if its background compile has finished."""
+        from flow.codegen import is_compiled, own_kernel
+
+        kernel = self.kernel
+        if not is_compiled(kernel.directory, kernel.pending):
+            return
+        own = own_kernel(kernel)
+        self.curves, self.settings, self.law_data, self.topology = self._records(own.module)
+        self.kernel = own
+        self._marked = True
 
     def _placed(self, state: State, t: float) -> State:
         """``state`` with each open curve checked and its end points exactly on their conditions."""
@@ -212,6 +260,8 @@ class Stepper:
                 self.contacts = make_contact_work(2 * self.x.shape[0], 2 * state.curves,
                                                   self.contacts.pairs.shape[0])
         self.topology = self.kernel.module.Topology(*self._topology, self.contacts)
+        if self.kernel.pending is not None and not self._own_started:
+            self._start_own_loop()
         # Stationarity compares with the previous step of the same curves.
         self.clock[codes.C_HAS_PREV] = 0.0
         self._evaluated = False
@@ -269,10 +319,24 @@ class Stepper:
         On a breakdown the last good state is in :attr:`x_prev`; :attr:`failure` says where.
         """
         first = self.step
-        status = self.kernel.module.advance(
-            self.x, self.x_prev, self.work, self.curves, self.settings, self.law_data,
-            self.clock, float(target), bool(land), int(max(max_steps, 0)), self.topology,
-            self.scratch)
+        budget = int(max(max_steps, 0))
+        while True:
+            if self.kernel.pending is not None:
+                self._take_own_loop()
+            left = budget - (self.step - first)
+            # The generic loop runs in chunks of ~1e6 point steps (0.1-0.2 s), so that the
+            # law's own loop takes over soon after its compile ends.
+            chunk = left if self.kernel.pending is None else min(
+                left, max(1, 1_000_000 // max(self.x.shape[0], 1)))
+            with self._calls():
+                status = self.kernel.module.advance(
+                    self.x, self.x_prev, self.work, self.curves, self.settings,
+                    self.law_data, self.clock, float(target), bool(land), chunk,
+                    self.topology, self.scratch)
+            if not (status == codes.MAX_STEPS and chunk < left):
+                break
+        if not self._marked:
+            self._mark()
         # After the budget of steps the loop returns before the new state's velocities.
         self._evaluated = not (status == codes.MAX_STEPS and self.step > first)
         return int(status)
@@ -285,9 +349,26 @@ class Stepper:
     def evaluate(self, x: FloatArray | None = None) -> None:
         """Compute the velocities of the current state (or of ``x``) into the work arrays."""
         x = self.x if x is None else np.ascontiguousarray(x)
-        self.kernel.module.evaluate(x, self.work, self.curves, self.settings, self.law_data,
-                                    self.t)
+        with self._calls():
+            self.kernel.module.evaluate(x, self.work, self.curves, self.settings,
+                                        self.law_data, self.t)
         self._evaluated = x is self.x
+        if not self._marked:
+            self._mark()
+
+    def _calls(self):
+        """The context of a call of the loop (quiet about the generic loop's pointers)."""
+        if not self.kernel.pointers:
+            return contextlib.nullcontext()
+        from flow.codegen import pointer_calls
+
+        return pointer_calls()
+
+    def _mark(self) -> None:
+        """Mark the loop's package compiled once both its functions have run here."""
+        from flow.codegen import mark_compiled
+
+        self._marked = mark_compiled(self.kernel)
 
     # -- what a snapshot shows
 

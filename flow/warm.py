@@ -3,7 +3,10 @@
 A kernel depends on the structure of the law and of the shape function only (their numbers
 are run-time parameters, :mod:`flow.codegen`), so a handful of kernels serves every case
 of the built-in laws. ``flow warm`` compiles them into the kernel cache, one process per
-core, so that a first ``flow run`` loads instead of compiling. Given case (or study)
+core, so that a first ``flow run`` loads instead of compiling; and it compiles the generic
+loops (one for each combination of the loop's parts, :data:`GENERIC_PARTS`), so that the
+first run of a law of a new structure compiles only the law's functions (~1 s) and starts
+in the generic loop while its own loop compiles in the background. Given case (or study)
 directories, it compiles exactly the kernels those cases run.
 """
 
@@ -23,6 +26,11 @@ BUILTIN_LAWS = ("curvature", "power", "affine", "position:nakamura-ellipse",
                 "position:nakamura-radial", "geodesic", "sharp-image", "area-preserving",
                 "length-preserving")
 BUILTIN_SHAPES = ("uniform", "smoothed", "abs", "power", "sqrt")
+#: The parts of each generic loop warmed by default: ``(open_curves, topology,
+#: step_control, constrained)``, every combination that a run can use (a nonlocal
+#: constraint applies to closed curves only).
+GENERIC_PARTS = tuple((o, t, s, c) for o in (False, True) for t in (False, True)
+                      for s in (False, True) for c in (False, True) if not (o and c))
 
 
 def _builtin_law(name: str):
@@ -52,12 +60,38 @@ def _compile(law, tangential, case=None) -> None:
 
     if case is None:
         stepper = Stepper(State.from_curves([exact.circle(16, 0.5)]), law, tangential,
-                          TimeControl(step=1e-6, max_steps=1))
+                          TimeControl(step=1e-6, max_steps=1), loop="inlined")
     else:
         stepper = Stepper(case.state, law, tangential, case.time, topology=case.topology,
-                          ends=case.ends)
+                          ends=case.ends, loop="inlined")
     stepper.advance(np.inf, False, 1)
     stepper.evaluate()
+
+
+def _warm_generic(open_curves: bool, topology: bool, step_control: bool,
+                  constrained: bool) -> str:
+    """Compile the generic loop with these parts, on a small circle or an open arc."""
+    from flow import exact, laws
+    from flow.solver import TimeControl, TopologyControl
+    from flow.state import State
+    from flow.stepper import Stepper
+    from flow.tangential import curvature_adjusted
+
+    started = time.perf_counter()
+    x = exact.circle(16, 0.5)
+    state = (State.from_curves([x[:9]], closed=[False]) if open_curves
+             else State.from_curves([x]))
+    law = laws.LAWS["area-preserving" if constrained else "curvature"]()
+    control = TimeControl(step=1e-6, max_steps=1, tolerance=1e-6 if step_control else 0.0)
+    stepper = Stepper(state, law, curvature_adjusted("smoothed"), control,
+                      topology=TopologyControl(merge=topology), loop="generic")
+    stepper.advance(np.inf, False, 1)
+    stepper.evaluate()
+    parts = [name for name, on in (("open curves", open_curves), ("topology", topology),
+                                   ("tolerance", step_control), ("constraint", constrained))
+             if on]
+    return (f"generic loop ({', '.join(parts) or 'closed curves'}): "
+            f"{time.perf_counter() - started:.1f} s")
 
 
 def _kernel_source(case) -> str:
@@ -145,8 +179,9 @@ def warm(cases: Sequence[str] = (), workers: int | None = None) -> int:
         if cases:
             jobs = [(_warm_case, job) for job in _case_jobs(cases)]
         else:
-            jobs = [(_warm_builtin, (law, shape)) for law in BUILTIN_LAWS
-                    for shape in BUILTIN_SHAPES]
+            jobs = [(_warm_generic, parts) for parts in GENERIC_PARTS]
+            jobs += [(_warm_builtin, (law, shape)) for law in BUILTIN_LAWS
+                     for shape in BUILTIN_SHAPES]
     except FlowError as error:
         print(f"flow warm: {error}", file=sys.stderr)
         return 2

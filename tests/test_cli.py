@@ -410,6 +410,25 @@ def test_progress_lines_when_stderr_is_a_file(tmp_path):
     assert re.search(r"flow: t = [0-9.e-]+  step \d+ +[0-9.]+ %  ETA", lines[-1]), lines
 
 
+def test_the_eta_is_the_rate_since_progress_began_not_since_the_start(monkeypatch, capsys):
+    """A first step after a 10 s compile, then 10 % in 1 s: 9 s to go (not 99 s, nor an ETA
+    of years from the first step's fraction of a per mille)."""
+    import types
+
+    from flow import runner
+
+    clock = [0.0]
+    monkeypatch.setattr(runner, "_time", types.SimpleNamespace(perf_counter=lambda: clock[0]))
+    progress = runner.Progress(1.0, 0.0, enabled=True, interactive=False, interval=0.0)
+    for now, t in ((10.0, 1e-5), (10.5, 0.005), (11.0, 0.1)):
+        clock[0] = now
+        progress.update(t, int(t * 1e5))
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[0] == "flow: t = 1e-05  step 1    0.0 %"
+    assert lines[1] == "flow: t = 0.005  step 500    0.5 %"
+    assert lines[2] == "flow: t = 0.1  step 10000   10.0 %  ETA    9.0 s"
+
+
 @pytest.mark.parametrize("steps", [7, 23])
 def test_reaching_max_steps_is_stopped_with_exit_code_4_and_resumes(tmp_path, steps):
     case = tmp_path / "small"

@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import math
+import re
 import textwrap
 
 import numpy as np
@@ -403,6 +404,16 @@ def test_the_law_module_compiles_the_moving_ends():
     assert namespace["end_position"](0, t, None) == pytest.approx(exact)
     assert namespace["end_velocity"](0, t, None) == (0.0, 1.0)
     assert all(math.isnan(v) for v in namespace["end_position"](1, t, None))
+    # The pointer module of the generic loop: component by component, the same numbers.
+    source = codegen.pointer_source(law.w, law.F, shape.phi, shape.dphi,
+                                    ends=[(GRIM_ENDS[1].x1, GRIM_ENDS[1].x2)])
+    pointers: dict = {}
+    exec(compile(re.sub(r"@cfunc\(.*\)\n", "", source), "pointers", "exec"), pointers)
+    parts = [pointers["end_part"](0, part, t, None) for part in range(4)]
+    own = [*namespace["end_position"](0, t, None), *namespace["end_velocity"](0, t, None)]
+    assert parts == own
+    assert math.isnan(pointers["end_part"](1, 0, t, None))
+    assert math.isnan(pointers["end_part"](0, 4, t, None))
 
 
 def test_the_open_contour_finds_the_blob_outline_between_its_fixed_ends():

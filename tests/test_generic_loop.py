@@ -1,0 +1,157 @@
+"""The generic loop (the law through C function pointers) and the law's own loop (inlined).
+
+A law of a new structure first runs in the generic loop, compiled once for every law, while
+a process in the background compiles its own loop; the stepper then takes that over
+(:mod:`flow.codegen`). Both must compute the same numbers, to the last bit, so that the
+switch is invisible in the results.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from flow import codegen, codes, laws
+from flow.case import load_case
+from flow.solver import evolve
+
+#: Cases and overrides that between them use every part of the law module and of the loop:
+#: w(nu), F(nu), the image channels and box, moving and sliding ends of open curves,
+#: position forces with the step chosen by accuracy, a merge of two curves.
+CASES = [
+    ("fig7a-anisotropic3-left", ["time.end=0.02"]),
+    ("fig8a-forced-left", ["time.end=0.02"]),
+    ("fig10-geodesic-image", ["time.end=0.2"]),
+    ("grim-reaper", ["time.end=0.05"]),
+    ("quarter-circle-walls", ["time.end=0.02"]),
+    ("fig9a-nakamura-ellipse", ["time.end=0.05", "time.tolerance=1e-6"]),
+    ("topology-two-disks-merge", []),
+]
+
+
+@pytest.fixture(scope="module")
+def generic_cache(tmp_path_factory):
+    """A kernel cache of this module's own for the generic loops: in the shared one, their
+    markers would start the generic loop, and compiles in the background, in other tests."""
+    return tmp_path_factory.mktemp("generic-cache")
+
+
+def _run(case, loop: str, monkeypatch, law=None, cache=None):
+    with monkeypatch.context() as patch:
+        patch.setenv(codegen.LOOP_ENV, loop)
+        if cache is not None:
+            patch.setenv("FLOW_CACHE_DIR", str(cache))
+        return evolve(case.state, law or case.law, case.tangential, case.time,
+                      cadence=case.cadence, topology=case.topology, ends=case.ends)
+
+
+def _assert_same(a, b) -> None:
+    assert (a.status, a.reason, a.steps) == (b.status, b.reason, b.steps)
+    assert len(a.events) == len(b.events)
+    assert a.final.t == b.final.t and a.final.dt == b.final.dt
+    assert np.array_equal(a.final.x, b.final.x)
+    assert a.final.fields.keys() == b.final.fields.keys()
+    for name, values in a.final.fields.items():
+        assert np.array_equal(values, b.final.fields[name], equal_nan=True), name
+
+
+@pytest.mark.parametrize(("name", "overrides"), CASES, ids=[c[0] for c in CASES])
+def test_the_generic_loop_computes_the_same_numbers(name, overrides, monkeypatch,
+                                                     generic_cache) -> None:
+    case = load_case(f"cases/{name}", overrides)
+    generic = _run(case, "generic", monkeypatch, cache=generic_cache)
+    own = _run(case, "inlined", monkeypatch)
+    assert generic.steps > 10
+    _assert_same(generic, own)
+
+
+def test_a_constrained_law_is_the_same_in_the_generic_loop(monkeypatch, generic_cache) -> None:
+    case = load_case("cases/fig4a-curvature-left", ["time.end=0.01"])
+    law = laws.LAWS["area-preserving"]()
+    _assert_same(_run(case, "generic", monkeypatch, law, generic_cache),
+                 _run(case, "inlined", monkeypatch, law))
+
+
+def test_a_new_law_starts_in_the_generic_loop_and_takes_its_own_when_compiled(
+        tmp_path, monkeypatch) -> None:
+    """With the generic loop compiled, a law of a new structure compiles only its C functions;
+    a process in the background compiles its own loop, which the stepper takes over between
+    two calls of the loop; the run ends on the same state as a run in its own loop only."""
+    from flow.stepper import Stepper
+
+    monkeypatch.setenv("FLOW_CACHE_DIR", str(tmp_path / "cache"))
+    case = load_case("cases/fig7a-anisotropic3-left")
+    warm = Stepper(case.state, case.law, case.tangential, case.time, loop="generic")
+    warm.advance(np.inf, False, 1)
+    warm.evaluate()
+    assert codegen.is_compiled(warm.kernel.directory, warm.kernel.name)
+
+    law = laws.anisotropic("1 + 0.25*cos(3*nu)*sin(nu)**2")
+    stepper = Stepper(case.state, law, case.tangential, case.time, loop="auto")
+    first = stepper.kernel
+    assert first.name == warm.kernel.name and first.pending is not None
+    assert len(first.pointers) == len(codegen.POINTER_NAMES)
+    # This process compiled none of the law's own loop: the process in the background does.
+    assert sys.modules[f"{first.pending}.scheme"].advance.signatures == []
+    deadline = time.monotonic() + 300
+    while stepper.kernel.pending is not None:
+        assert time.monotonic() < deadline, (first.directory / first.pending
+                                             / "compile.log").read_text()
+        assert stepper.advance(np.inf, False, 20) == codes.MAX_STEPS  # mid-run
+        time.sleep(0.05)
+    switched_at = stepper.step
+    status = stepper.advance(np.inf, False, 10**6)
+    assert stepper.kernel.name == first.pending and stepper.law_data.fns == ()
+    assert not (first.directory / first.pending / codegen.COMPILING).exists()
+
+    own = Stepper(case.state, law, case.tangential, case.time, loop="auto")
+    assert own.kernel.name == first.pending and own.kernel.pending is None
+    assert own.advance(np.inf, False, 10**6) == status
+    assert own.step == stepper.step > switched_at > 0
+    assert np.array_equal(own.x, stepper.x)
+    for name, values in own.fields().items():
+        assert np.array_equal(values, stepper.fields()[name], equal_nan=True), name
+
+
+def test_one_process_at_a_time_compiles_a_loop(tmp_path) -> None:
+    package = tmp_path / "flow_kernel_x"
+    package.mkdir()
+    lock = package / codegen.COMPILING
+    assert codegen._locked(package)
+    assert lock.read_text() == str(os.getpid())
+    assert not codegen._locked(package)  # held by a live process: this one
+    done = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)
+    lock.write_text(done.stdout.strip())  # a process that has exited
+    assert codegen._locked(package)
+    assert lock.read_text() == str(os.getpid())
+
+
+def test_the_loop_is_chosen_in_the_environment(monkeypatch) -> None:
+    from flow.tangential import shape_function
+
+    monkeypatch.setenv(codegen.LOOP_ENV, "fast")
+    law, shape = laws.curvature(), shape_function("uniform")
+    with pytest.raises(ValueError, match="FLOW_LOOP='fast': expected one of auto, inlined"):
+        codegen.load_kernel(law.w, law.F, shape.phi, shape.dphi)
+
+
+def test_records_of_another_loop_hold_the_same_arrays() -> None:
+    """The stepper hands its state to the other loop without copying it."""
+    from flow import exact
+    from flow.solver import TimeControl
+    from flow.state import State
+    from flow.stepper import Stepper
+    from flow.tangential import curvature_adjusted
+
+    stepper = Stepper(State.from_curves([exact.circle(16, 0.5)]), laws.curvature(),
+                      curvature_adjusted("uniform"), TimeControl(step=1e-6), loop="inlined")
+    curves, settings, law, topology = stepper._records(stepper.kernel.module)
+    assert all(a is b for a, b in zip(curves, stepper.curves, strict=True))
+    assert settings == stepper.settings and law.fns == ()
+    assert law.prm is stepper.law_data.prm and topology.contacts is stepper.topology.contacts
