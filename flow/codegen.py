@@ -42,6 +42,7 @@ from types import ModuleType
 
 import numpy as np
 
+from flow.errors import FlowError
 from flow.expr import Expression
 
 _LOCK = threading.Lock()
@@ -466,10 +467,16 @@ def _import(directory: Path, module: str) -> ModuleType:
     return importlib.import_module(module)
 
 
+class LoopChoiceError(FlowError, ValueError):
+    """``$FLOW_LOOP`` (or a ``loop`` argument) that names no loop."""
+
+
 def _choice(loop: str | None) -> str:
+    given = loop is not None
     loop = os.environ.get(LOOP_ENV, "auto") if loop is None else loop
     if loop not in LOOPS:
-        raise ValueError(f"{LOOP_ENV}={loop!r}: expected one of {', '.join(LOOPS)}")
+        where = "loop" if given else f"environment variable {LOOP_ENV}"
+        raise LoopChoiceError(f"{where} = {loop!r}: must be one of {', '.join(LOOPS)}")
     return loop
 
 

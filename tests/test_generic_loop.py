@@ -118,6 +118,26 @@ def test_a_new_law_starts_in_the_generic_loop_and_takes_its_own_when_compiled(
         assert np.array_equal(values, stepper.fields()[name], equal_nan=True), name
 
 
+def test_flow_warm_compiles_a_generic_loop_that_a_new_law_then_starts_in(tmp_path,
+                                                                        monkeypatch) -> None:
+    from flow import warm
+    from flow.tangential import shape_function
+
+    monkeypatch.setenv("FLOW_CACHE_DIR", str(tmp_path / "cache"))
+    assert (True, False, True, False) in warm.GENERIC_PARTS and len(warm.GENERIC_PARTS) == 12
+    line = warm._warm_generic(True, False, True, False)
+    assert line.startswith("generic loop (open curves, tolerance): ")
+    law, shape = laws.anisotropic("1 + 0.3*sin(2*nu)"), shape_function("smoothed", epsilon=0.2)
+    kernel = codegen.load_kernel(law.w, law.F, shape.phi, shape.dphi, open_curves=True,
+                                 topology=False, step_control=True, constrained=False)
+    assert kernel.ready and kernel.pending is not None and kernel.pointers
+    assert "OPEN_CURVES = True" in (kernel.directory / kernel.name / "law.py").read_text()
+    assert "STEP_CONTROL = True" in (kernel.directory / kernel.name / "law.py").read_text()
+    # Other parts: no generic loop compiled for them, so the law's own loop (compiled now).
+    other = codegen.load_kernel(law.w, law.F, shape.phi, shape.dphi, open_curves=False)
+    assert other.pending is None and not other.pointers
+
+
 def test_one_process_at_a_time_compiles_a_loop(tmp_path) -> None:
     package = tmp_path / "flow_kernel_x"
     package.mkdir()
@@ -137,8 +157,19 @@ def test_the_loop_is_chosen_in_the_environment(monkeypatch) -> None:
 
     monkeypatch.setenv(codegen.LOOP_ENV, "fast")
     law, shape = laws.curvature(), shape_function("uniform")
-    with pytest.raises(ValueError, match="FLOW_LOOP='fast': expected one of auto, inlined"):
+    with pytest.raises(codegen.LoopChoiceError, match=r"^environment variable FLOW_LOOP = "
+                       r"'fast': must be one of auto, inlined, generic$"):
         codegen.load_kernel(law.w, law.F, shape.phi, shape.dphi)
+
+
+def test_a_wrong_loop_in_the_environment_is_one_line_from_flow_run(tmp_path, monkeypatch):
+    from flowhelper import run_flow
+
+    monkeypatch.setenv(codegen.LOOP_ENV, "fast")
+    done = run_flow("run", "cases/fig4a-curvature-left", "--output", str(tmp_path / "o"))
+    assert done.returncode == 2
+    assert done.stderr == ("flow: error: environment variable FLOW_LOOP = 'fast': must be one "
+                           "of auto, inlined, generic\n")
 
 
 def test_records_of_another_loop_hold_the_same_arrays() -> None:
