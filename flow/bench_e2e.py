@@ -5,14 +5,18 @@ is run once first), measured from the moment the process is started:
 
 * ``fig4a``: ``cases/fig4a-curvature-left`` (N = 100, 353 snapshots) against the same run
   with 2 snapshots, each into an empty output directory; the time to the first step
-  (``run.json``'s ``first_step_at``), the share of the compiled loop (timed in process, the
-  same run), the cost of one snapshot, and the 353 snapshots once more over an earlier run's
-  output (``--force`` first deletes its 706 files);
+  (``run.json``'s ``first_step_at``: the first call of the compiled loop has returned), the
+  share of the compiled loop (timed in process, the same run), the cost of one snapshot,
+  and the 353 snapshots once more over an earlier run's output (``--force`` first deletes
+  its 706 files);
 * ``large``: a circle of 1e6 points, 10 steps, the initial and final snapshots; the share of
   the stepping;
 * ``ellipse``: curve shortening of the ellipse a = 2, b = 1 to t = 0.5 with the step chosen
   by accuracy (``time.tolerance``), at the N and tolerance that reach a relative area error
-  (against the exact ``A = 2 pi - 2 pi t``) of 2e-4 and of 1e-6.
+  (against the exact ``A = 2 pi - 2 pi t``) of 2e-4 and of 1e-6;
+* ``new_law``: the first run of fig4a with a law of a new structure, in the generic loop
+  while its own loop compiles in the background, against the same with the own loop
+  compiled first (``FLOW_LOOP=inlined``), in a kernel cache of their own.
 """
 
 from __future__ import annotations
@@ -188,10 +192,11 @@ def new_law(timeout: float = 300.0) -> dict:
                 raise RuntimeError(f"no loop compiled in the background within {timeout} s")
             time.sleep(0.05)
         ready = done.pop().stat().st_mtime - epoch
-        following = run(NEW_LAWS[0], "auto")[0]
+        following, following_first, _ = run(NEW_LAWS[0], "auto")
         inlined, inlined_first, _ = run(NEW_LAWS[1], "inlined")
     return {"generic": {"w": NEW_LAWS[0], "process_s": seconds, "first_step_s": first,
-                        "own_loop_ready_s": ready, "next_run_s": following},
+                        "own_loop_ready_s": ready, "next_run_s": following,
+                        "next_first_step_s": following_first},
             "inlined": {"w": NEW_LAWS[1], "process_s": inlined, "first_step_s": inlined_first}}
 
 
@@ -229,10 +234,14 @@ def report(figures: dict) -> str:
                      f"{row['lambda']}, {row['steps']} steps, whole process {row['process_s']:.2f} s")
     if "new_law" in figures:
         g, i = figures["new_law"]["generic"], figures["new_law"]["inlined"]
-        lines += ["fig4a with a law of a new structure (w = ...), first run, generic loop warm:",
-                  f"  generic loop first: first step after {g['first_step_s']:.2f} s, whole "
+        lines += ["fig4a with a law of a new structure (w(nu)), its first run, the generic "
+                  "loop compiled before:",
+                  f"  in the generic loop: first step after {g['first_step_s']:.2f} s, whole "
                   f"process {g['process_s']:.2f} s; its own loop compiled in the background "
-                  f"after {g['own_loop_ready_s']:.1f} s; the next run {g['next_run_s']:.2f} s",
-                  f"  FLOW_LOOP=inlined: first step after {i['first_step_s']:.2f} s, whole "
-                  f"process {i['process_s']:.2f} s"]
+                  f"{g['own_loop_ready_s']:.1f} s after the start",
+                  f"  the next run, in its own loop: first step after "
+                  f"{g['next_first_step_s']:.2f} s, whole process {g['next_run_s']:.2f} s",
+                  f"  another new law with FLOW_LOOP=inlined (its own loop compiled first): "
+                  f"first step after {i['first_step_s']:.2f} s, whole process "
+                  f"{i['process_s']:.2f} s"]
     return "\n".join(lines)

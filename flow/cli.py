@@ -249,8 +249,10 @@ def _warm_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="flow warm",
         description="Compile the time loops of the built-in laws (every law with each shape "
-                    "function), or of the given case or study directories, into the kernel "
-                    "cache, so that later runs load them instead of compiling.")
+                    "function) and the generic loops (with which the first run of a law of a "
+                    "new structure compiles in about 1 s), or the loops of the given case or "
+                    "study directories, into the kernel cache, so that later runs load them "
+                    "instead of compiling.")
     parser.add_argument("cases", nargs="*", help="case or study directories (default: the "
                         "built-in laws)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,

@@ -389,8 +389,9 @@ def evolve(
         Splits, merges, swallowtail cuts, vanishing of small curves and resampling, looked
         for before every step; each change is an :class:`Event` (``on_event``).
     on_start : callable, optional
-        Called once, just before the first step (after compiling or loading the loop and
-        reporting the initial state).
+        Called once, when the first call of the compiled loop has returned: the loop is
+        loaded (or compiled) and its first steps, up to the first output time or poll, are
+        done (``run.json``'s ``first_step_at``).
     ends : mapping or sequence, optional
         The end conditions of the open curves: ``(start, end)`` pairs of
         :class:`flow.ends.End` by curve id, or in the order of the curves (None for a
@@ -414,10 +415,11 @@ def evolve(
                 on_sample=on_sample, on_event=on_event, should_stop=should_stop,
                 on_progress=on_progress, check_intersections=check_intersections,
                 poll_seconds=poll_seconds, poll_steps=poll_steps)
+    going = run.advance()
     if on_start is not None:
         on_start()
-    while run.advance():
-        pass
+    while going:
+        going = run.advance()
     status, message, final = run.finish()
     stepper = run.stepper
     return EvolveResult(status=status, reason=run.reason, message=message, final=final,
