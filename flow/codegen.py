@@ -603,7 +603,8 @@ def compile_in_background(kernel: Kernel, signatures: dict[str, tuple]) -> bool:
     ``evaluate``) with the records of the law's own loop. The process runs at a lower
     priority, outlives this one if need be, and writes the marker :data:`COMPILED` when it
     is done; it is started only if no other process compiles the package already. Returns
-    whether it was started.
+    whether it was started (False also when no process could be started: the run stays in
+    the generic loop).
     """
     import pickle
     import subprocess
@@ -611,6 +612,7 @@ def compile_in_background(kernel: Kernel, signatures: dict[str, tuple]) -> bool:
     package = kernel.directory / kernel.pending
     if not _locked(package):
         return False
+    path = None
     try:
         handle, path = tempfile.mkstemp(prefix=".signatures.", dir=package)
         with os.fdopen(handle, "wb") as out:
@@ -625,10 +627,14 @@ def compile_in_background(kernel: Kernel, signatures: dict[str, tuple]) -> bool:
                 env=env, start_new_session=True, close_fds=True)
         (package / COMPILING).write_text(str(process.pid))
         _CHILDREN[kernel.pending] = process
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            (package / COMPILING).unlink()
-        raise
+    except OSError:
+        # No process (no interpreter to start, no room for the files): this run stays in
+        # the generic loop, and a later one tries again.
+        for file in (package / COMPILING, path):
+            if file is not None:
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(file)
+        return False
     return True
 
 

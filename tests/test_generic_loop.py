@@ -152,6 +152,17 @@ def test_one_process_at_a_time_compiles_a_loop(tmp_path) -> None:
     assert lock.read_text() == str(os.getpid())
 
 
+def test_a_compile_process_that_cannot_start_leaves_no_lock(tmp_path, monkeypatch) -> None:
+    package = tmp_path / "flow_kernel_x"
+    package.mkdir()
+    kernel = codegen.Kernel(None, np.zeros(0), (), "flow_kernel_generic",
+                            pending=package.name, directory=tmp_path)
+    monkeypatch.setattr(sys, "executable", str(tmp_path / "no-python-here"))
+    assert not codegen.compile_in_background(kernel, {"advance": ()})
+    assert [p.name for p in package.iterdir()] == ["compile.log"]  # no lock, no signatures
+    assert kernel.pending not in codegen._CHILDREN
+
+
 def test_the_loop_is_chosen_in_the_environment(monkeypatch) -> None:
     from flow.tangential import shape_function
 
