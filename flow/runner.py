@@ -726,6 +726,8 @@ def run_case(
         files.close()
         record(result.status, result.message, result.reason, result.steps,
                {"first_step_at": started_stepping[0] if started_stepping else None,
+                "loops": [{"from_step": step, "loop": kind, "kernel": name}
+                          for step, kind, name in result.extras.get("loops", [])],
                 "reoriented_input": case.reoriented,
                 "reversed_curves": [i for i, r in enumerate(case.reversed_curves) if r]})
     return RunResult(status=result.status, reason=result.reason, message=result.message,

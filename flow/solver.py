@@ -426,7 +426,8 @@ def evolve(
                         steps=stepper.step, wall_time=_time.perf_counter() - wall0,
                         oriented=oriented,
                         extras={"area0": stepper.area0,
-                                "length0": stepper.curves.stats[:, codes.LENGTH0].copy()},
+                                "length0": stepper.curves.stats[:, codes.LENGTH0].copy(),
+                                "loops": list(stepper.loops)},
                         events=run.events)
 
 

@@ -112,16 +112,18 @@ class Stepper:
         self._moving = [(e.x1, e.x2) for e in moving]
         self._time_control = time_control
         self._loop = loop
+        #: ``(first step, "own" or "generic", kernel package)`` of each loop that ran.
+        self.loops: list[tuple[int, str, str]] = []
         from flow.solver import TopologyControl
         from flow.topology_work import default_min_area, make_contact_work
 
         self.topology_control = topology if topology is not None else TopologyControl()
         tp = self.topology_control
-        self._load(not np.all(state.closed))
         self.clock = np.zeros(codes.NCLOCK)
         self.clock[codes.C_T] = t
         self.clock[codes.C_STEP] = step
         self.clock[codes.C_DT] = dt
+        self._load(not np.all(state.closed))
         min_area = tp.min_area if tp.min_area is not None else (
             default_min_area(state.x, state.offsets) if tp.enabled else 0.0)  # unused if off
         self._topology = (int(tp.enabled), int(tp.split), int(tp.merge), float(tp.distance),
@@ -146,6 +148,7 @@ class Stepper:
                                   constrained=law.constraint != "none", loop=self._loop)
         self._marked = self.kernel.ready
         self._own_started = False
+        self._note_loop()
         self.open_curves = open_curves
         loop = self.kernel.module
         # Fixed scalar types: each new type combination would be a new compiled signature.
@@ -195,6 +198,16 @@ class Stepper:
         self.curves, self.settings, self.law_data, self.topology = self._records(own.module)
         self.kernel = own
         self._marked = True
+        self._note_loop()
+
+    def _note_loop(self) -> None:
+        """Add the current loop to :attr:`loops` (from the current step)."""
+        step = self.step
+        kind = "generic" if self.kernel.pointers else "own"
+        if self.loops and self.loops[-1][0] == step:
+            self.loops.pop()  # replaced before it took a step
+        if not self.loops or self.loops[-1][1:] != (kind, self.kernel.name):
+            self.loops.append((step, kind, self.kernel.name))
 
     def _placed(self, state: State, t: float) -> State:
         """``state`` with each open curve checked and its end points exactly on their conditions."""

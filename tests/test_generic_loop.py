@@ -107,15 +107,37 @@ def test_a_new_law_starts_in_the_generic_loop_and_takes_its_own_when_compiled(
     switched_at = stepper.step
     status = stepper.advance(np.inf, False, 10**6)
     assert stepper.kernel.name == first.pending and stepper.law_data.fns == ()
+    # Taken over at the start of the call that then ran its 20 steps in its own loop.
+    assert stepper.loops == [(0, "generic", first.name), (switched_at - 20, "own",
+                                                          first.pending)]
     assert not (first.directory / first.pending / codegen.COMPILING).exists()
 
     own = Stepper(case.state, law, case.tangential, case.time, loop="auto")
     assert own.kernel.name == first.pending and own.kernel.pending is None
+    assert own.loops == [(0, "own", first.pending)]
     assert own.advance(np.inf, False, 10**6) == status
     assert own.step == stepper.step > switched_at > 0
     assert np.array_equal(own.x, stepper.x)
     for name, values in own.fields().items():
         assert np.array_equal(values, stepper.fields()[name], equal_nan=True), name
+
+
+def test_the_run_record_says_which_loop_ran(tmp_path, monkeypatch, generic_cache) -> None:
+    import json
+
+    from flow.runner import run_case
+
+    out = tmp_path / "o"
+    for loop, kind in (("generic", "generic"), ("inlined", "own")):
+        monkeypatch.setenv(codegen.LOOP_ENV, loop)
+        if loop == "generic":
+            monkeypatch.setenv("FLOW_CACHE_DIR", str(generic_cache))
+        else:
+            monkeypatch.delenv("FLOW_CACHE_DIR", raising=False)
+        run_case("cases/fig8a-forced-left", ["time.end=0.01"], output=out, force=True)
+        record = json.loads((out / "run.json").read_text())
+        assert [(r["from_step"], r["loop"]) for r in record["loops"]] == [(0, kind)]
+        assert record["loops"][0]["kernel"].startswith("flow_kernel_")
 
 
 def test_flow_warm_compiles_a_generic_loop_that_a_new_law_then_starts_in(tmp_path,
