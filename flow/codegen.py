@@ -17,6 +17,14 @@ numba's own cache (``cache=True``) keys a function on its file only, not on the 
 it calls from other files; the package name is what makes a change anywhere in that chain
 give a new kernel instead of a stale one.
 
+The generic loop is the same templates next to the law module of :func:`generic_source`,
+which calls the law's C functions (``numba.cfunc``, the module ``pointers`` of
+:func:`pointer_source` in the law's package) through the record ``LawData.fns``: one loop,
+compiled once per combination of the loop's parts, for every law. :func:`load_kernel`
+chooses between the two (``$FLOW_LOOP``); a law whose own loop is not compiled yet can run
+in the generic loop at once while :func:`compile_in_background` compiles its own, which the
+stepper then takes over (the packages' marker files :data:`COMPILED` say what is ready).
+
 The default law module :mod:`flow.law` is :func:`law_source` of the curve shortening flow
 with the uniform shape function (:data:`DEFAULT_TITLE`), so ``flow.scheme`` imported as
 itself runs that law; it is compiled afresh there (tests), and cached only in a package.
@@ -493,8 +501,8 @@ def load_kernel(w: Expression, f: Expression, phi: Expression, dphi: Expression,
     ``loop`` (default: ``$FLOW_LOOP``, else ``"auto"``) chooses between the law's own loop,
     with the law inlined (``"inlined"``: compiled now if it is not in the cache, ~5-10 s),
     and the generic loop (``"generic"``: one loop for every law, which calls the law's C
-    functions through pointers, ~1 s of compile for a new law, each step about twice as
-    long). ``"auto"`` takes the law's own loop when it was compiled before, or when the
+    functions through pointers, ~1 s of compile for a new law, each step three to four
+    times as long). ``"auto"`` takes the law's own loop when it was compiled before, or when the
     generic loop was not; otherwise the generic loop, with :attr:`Kernel.pending` naming
     the law's own loop for a process in the background to compile
     (:func:`compile_in_background`). Both loops compute the same numbers.

@@ -337,7 +337,7 @@ class Stepper:
             if self.kernel.pending is not None:
                 self._take_own_loop()
             left = budget - (self.step - first)
-            # The generic loop runs in chunks of ~1e6 point steps (0.1-0.2 s), so that the
+            # The generic loop runs in chunks of ~1e6 point steps (~0.3 s), so that the
             # law's own loop takes over soon after its compile ends.
             chunk = left if self.kernel.pending is None else min(
                 left, max(1, 1_000_000 // max(self.x.shape[0], 1)))
