@@ -458,7 +458,7 @@ def _write_package(directory: Path, name: str, files: dict[str, bytes]) -> None:
 #: The file of a package whose ``advance`` and ``evaluate`` have been compiled into
 #: numba's cache (written by :func:`mark_compiled`).
 COMPILED = "compiled"
-#: The file of a package that a process is compiling in the background (its pid).
+#: The lock file of a package (``flock``) held by the process compiling it in the background.
 COMPILING = "compiling"
 #: How the loop of a law is chosen, in the environment (see :func:`load_kernel`).
 LOOP_ENV = "FLOW_LOOP"
@@ -581,26 +581,27 @@ def mark_compiled(kernel: Kernel) -> bool:
     return True
 
 
-def _locked(package: Path) -> bool:
-    """Take the package's :data:`COMPILING` lock; False when a live process holds it."""
-    lock = package / COMPILING
-    for _ in range(2):
-        try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600)
-        except FileExistsError:
-            try:
-                pid = int(lock.read_text() or "0")
-                os.kill(pid, 0)
-                return False  # alive
-            except (ValueError, ProcessLookupError, FileNotFoundError):
-                with contextlib.suppress(FileNotFoundError):
-                    lock.unlink()  # left by a process that died
-            except PermissionError:
-                return False
-            continue
-        os.write(fd, str(os.getpid()).encode())
+def _lock(package: Path) -> int | None:
+    """A descriptor of the package's :data:`COMPILING` file holding its lock (``flock``), or
+    None when another process holds it. The lock dies with the last process that has the
+    descriptor open, even by kill -9 (as :class:`flow.runner.OutputLock`'s)."""
+    import fcntl
+
+    fd = os.open(package / COMPILING, os.O_CREAT | os.O_RDWR, 0o600)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
         os.close(fd)
+        return None
+    return fd
+
+
+def is_compiling(directory: Path, name: str) -> bool:
+    """Whether a process holds the lock of the package ``name`` (it compiles the loop)."""
+    fd = _lock(Path(directory) / name)
+    if fd is None:
         return True
+    os.close(fd)
     return False
 
 
@@ -609,16 +610,17 @@ def compile_in_background(kernel: Kernel, signatures: dict[str, tuple]) -> bool:
 
     ``signatures`` are the numba argument types of the functions to compile (``advance``,
     ``evaluate``) with the records of the law's own loop. The process runs at a lower
-    priority, outlives this one if need be, and writes the marker :data:`COMPILED` when it
-    is done; it is started only if no other process compiles the package already. Returns
-    whether it was started (False also when no process could be started: the run stays in
-    the generic loop).
+    priority, outlives this one if need be, holds the package's lock (:func:`is_compiling`)
+    while it lives, and writes the marker :data:`COMPILED` when it is done; it is started
+    only if no other process holds that lock. Returns whether it was started (False also
+    when no process could be started: the run stays in the generic loop).
     """
     import pickle
     import subprocess
 
     package = kernel.directory / kernel.pending
-    if not _locked(package):
+    lock = _lock(package)
+    if lock is None:
         return False
     path = None
     try:
@@ -629,25 +631,25 @@ def compile_in_background(kernel: Kernel, signatures: dict[str, tuple]) -> bool:
         root = str(_PACKAGE_DIR.parent)
         env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
         with open(package / "compile.log", "wb") as log:
-            process = subprocess.Popen(
+            # The child inherits the locked descriptor: the lock lives as long as it does.
+            _CHILDREN[kernel.pending] = subprocess.Popen(
                 [sys.executable, "-m", "flow.codegen", str(kernel.directory), kernel.pending,
                  path], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=log,
-                env=env, start_new_session=True, close_fds=True)
-        (package / COMPILING).write_text(str(process.pid))
-        _CHILDREN[kernel.pending] = process
+                env=env, start_new_session=True, pass_fds=(lock,))
     except OSError:
         # No process (no interpreter to start, no room for the files): this run stays in
         # the generic loop, and a later one tries again.
-        for file in (package / COMPILING, path):
-            if file is not None:
-                with contextlib.suppress(FileNotFoundError):
-                    os.unlink(file)
+        if path is not None:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(path)
         return False
+    finally:
+        os.close(lock)
     return True
 
 
 def _compile_main(directory: str, name: str, path: str) -> None:
-    """The background process of :func:`compile_in_background`."""
+    """The background process of :func:`compile_in_background` (it holds the lock)."""
     import pickle
 
     package = Path(directory) / name
@@ -661,9 +663,8 @@ def _compile_main(directory: str, name: str, path: str) -> None:
         for function, types in signatures.items():
             getattr(module, function).compile(types)
     finally:
-        for file in (path, package / COMPILING):
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(file)
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(path)
     (package / COMPILED).touch()
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import textwrap
 import time
 
 import numpy as np
@@ -110,7 +111,7 @@ def test_a_new_law_starts_in_the_generic_loop_and_takes_its_own_when_compiled(
     # Taken over at the start of the call that then ran its 20 steps in its own loop.
     assert stepper.loops == [(0, "generic", first.name), (switched_at - 20, "own",
                                                           first.pending)]
-    assert not (first.directory / first.pending / codegen.COMPILING).exists()
+    assert not codegen.is_compiling(first.directory, first.pending)
 
     own = Stepper(case.state, law, case.tangential, case.time, loop="auto")
     assert own.kernel.name == first.pending and own.kernel.pending is None
@@ -161,17 +162,31 @@ def test_flow_warm_compiles_a_generic_loop_that_a_new_law_then_starts_in(tmp_pat
 
 
 def test_one_process_at_a_time_compiles_a_loop(tmp_path) -> None:
+    """The lock is held by the compiling process while it lives, and dies with it (kill -9)."""
+    import signal
+
     package = tmp_path / "flow_kernel_x"
     package.mkdir()
-    lock = package / codegen.COMPILING
-    assert codegen._locked(package)
-    assert lock.read_text() == str(os.getpid())
-    assert not codegen._locked(package)  # held by a live process: this one
-    done = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
-                          capture_output=True, text=True, check=True)
-    lock.write_text(done.stdout.strip())  # a process that has exited
-    assert codegen._locked(package)
-    assert lock.read_text() == str(os.getpid())
+    kernel = codegen.Kernel(None, np.zeros(0), (), "flow_kernel_generic",
+                            pending=package.name, directory=tmp_path)
+    assert not codegen.is_compiling(tmp_path, package.name)
+    holder = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""\
+        import fcntl, os, sys, time
+        fd = os.open({str(package / codegen.COMPILING)!r}, os.O_CREAT | os.O_RDWR)
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        print("locked", flush=True)
+        time.sleep(600)
+        """)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline() == "locked\n"
+        assert codegen.is_compiling(tmp_path, package.name)
+        assert not codegen.compile_in_background(kernel, {"advance": ()})
+        assert [p.name for p in package.iterdir()] == [codegen.COMPILING]  # nothing started
+    finally:
+        holder.send_signal(signal.SIGKILL)
+        holder.wait()
+        holder.stdout.close()
+    assert not codegen.is_compiling(tmp_path, package.name)
 
 
 def test_a_compile_process_that_cannot_start_leaves_no_lock(tmp_path, monkeypatch) -> None:
@@ -181,7 +196,8 @@ def test_a_compile_process_that_cannot_start_leaves_no_lock(tmp_path, monkeypatc
                             pending=package.name, directory=tmp_path)
     monkeypatch.setattr(sys, "executable", str(tmp_path / "no-python-here"))
     assert not codegen.compile_in_background(kernel, {"advance": ()})
-    assert [p.name for p in package.iterdir()] == ["compile.log"]  # no lock, no signatures
+    assert sorted(p.name for p in package.iterdir()) == ["compile.log", codegen.COMPILING]
+    assert not codegen.is_compiling(tmp_path, package.name)  # no signatures, the lock free
     assert kernel.pending not in codegen._CHILDREN
 
 
