@@ -46,12 +46,13 @@ def _builtin_law(name: str):
     return laws.LAWS[name]()
 
 
-def _compile(law, tangential, case=None) -> None:
+def _compile(law, tangential, case=None, loop: str = "inlined") -> None:
     """Run the loop once (one step and an evaluation): numba compiles and caches it.
 
     Without a case, on a small circle (the loop of closed curves); with one, on the case's
     own curves and settings, so that the loop has exactly the parts its runs use (open
     curves, topological changes, time.tolerance, a constraint; flow.codegen.law_source).
+    ``loop``: the law's own loop or the generic one (:func:`flow.codegen.load_kernel`).
     """
     from flow import exact
     from flow.solver import TimeControl
@@ -60,10 +61,10 @@ def _compile(law, tangential, case=None) -> None:
 
     if case is None:
         stepper = Stepper(State.from_curves([exact.circle(16, 0.5)]), law, tangential,
-                          TimeControl(step=1e-6, max_steps=1), loop="inlined")
+                          TimeControl(step=1e-6, max_steps=1), loop=loop)
     else:
         stepper = Stepper(case.state, law, tangential, case.time, topology=case.topology,
-                          ends=case.ends, loop="inlined")
+                          ends=case.ends, loop=loop)
     stepper.advance(np.inf, False, 1)
     stepper.evaluate()
 
@@ -71,22 +72,22 @@ def _compile(law, tangential, case=None) -> None:
 def _warm_generic(open_curves: bool, topology: bool, step_control: bool,
                   constrained: bool) -> str:
     """Compile the generic loop with these parts, on a small circle or an open arc."""
+    from types import SimpleNamespace
+
     from flow import exact, laws
     from flow.solver import TimeControl, TopologyControl
     from flow.state import State
-    from flow.stepper import Stepper
     from flow.tangential import curvature_adjusted
 
     started = time.perf_counter()
     x = exact.circle(16, 0.5)
-    state = (State.from_curves([x[:9]], closed=[False]) if open_curves
-             else State.from_curves([x]))
-    law = laws.LAWS["area-preserving" if constrained else "curvature"]()
-    control = TimeControl(step=1e-6, max_steps=1, tolerance=1e-6 if step_control else 0.0)
-    stepper = Stepper(state, law, curvature_adjusted("smoothed"), control,
-                      topology=TopologyControl(merge=topology), loop="generic")
-    stepper.advance(np.inf, False, 1)
-    stepper.evaluate()
+    case = SimpleNamespace(  # what _compile reads of a case
+        state=(State.from_curves([x[:9]], closed=[False]) if open_curves
+               else State.from_curves([x])),
+        time=TimeControl(step=1e-6, max_steps=1, tolerance=1e-6 if step_control else 0.0),
+        topology=TopologyControl(merge=topology), ends=None)
+    _compile(laws.LAWS["area-preserving" if constrained else "curvature"](),
+             curvature_adjusted("smoothed"), case, loop="generic")
     parts = [name for name, on in (("open curves", open_curves), ("topology", topology),
                                    ("tolerance", step_control), ("constraint", constrained))
              if on]
