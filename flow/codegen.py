@@ -516,14 +516,13 @@ def load_kernel(w: Expression, f: Expression, phi: Expression, dphi: Expression,
     name = f"flow_kernel_{kernel_key(law_text + pointer_text)}"
     with _LOCK:
         directory = cache_dir()
-        own_ready = (directory / name / COMPILED).is_file()
+        own_ready = is_compiled(directory, name)
         own = sys.modules.get(f"{name}.scheme")
-        compiled = own_ready or (own is not None and bool(own.advance.signatures)
-                                 and bool(own.evaluate.signatures))
+        compiled = own_ready or (own is not None and _compiled_here(own))
         if loop == "generic" or (loop == "auto" and not compiled):
             generic_text = generic_source(**flags)
             generic = f"flow_kernel_{kernel_key(generic_text)}"
-            generic_ready = (directory / generic / COMPILED).is_file()
+            generic_ready = is_compiled(directory, generic)
             if loop == "generic" or generic_ready:
                 _write_package(directory, generic, _package_files(generic_text))
                 _write_package(directory, name, _package_files(law_text, pointer_text))
@@ -542,7 +541,7 @@ def load_kernel(w: Expression, f: Expression, phi: Expression, dphi: Expression,
 def own_kernel(kernel: Kernel) -> Kernel:
     """The law's own loop of a generic ``kernel`` (imported; compiled when first called)."""
     module = _import(kernel.directory, f"{kernel.pending}.scheme")
-    ready = (kernel.directory / kernel.pending / COMPILED).is_file()
+    ready = is_compiled(kernel.directory, kernel.pending)
     child = _CHILDREN.get(kernel.pending)
     if ready and child is not None:
         with contextlib.suppress(Exception):
@@ -568,12 +567,15 @@ def is_compiled(directory: Path, name: str) -> bool:
     return os.path.isfile(os.path.join(directory, name, COMPILED))
 
 
+def _compiled_here(module: ModuleType) -> bool:
+    """Whether the loop module's ``advance`` and ``evaluate`` are compiled (or loaded) here."""
+    return bool(module.advance.signatures) and bool(module.evaluate.signatures)
+
+
 def mark_compiled(kernel: Kernel) -> bool:
     """Write the marker of ``kernel``'s package once its ``advance`` and ``evaluate`` have
     been compiled (or loaded) in this process; return whether the marker is there."""
-    module = kernel.module
-    if kernel.directory is None or not (module.advance.signatures
-                                        and module.evaluate.signatures):
+    if kernel.directory is None or not _compiled_here(kernel.module):
         return False
     marker = kernel.directory / kernel.name / COMPILED
     with contextlib.suppress(FileNotFoundError):  # the package was removed meanwhile
