@@ -43,6 +43,8 @@ def _builtin_law(name: str):
         return laws.geodesic(image, box)
     if name == "sharp-image":
         return laws.sharp_image(image, box)
+    if name == "power":  # one kernel for every gamma (laws.power)
+        return laws.power(gamma=2.0)
     return laws.LAWS[name]()
 
 

@@ -164,3 +164,38 @@ def test_flow_warm_compiles_the_loop_a_case_runs(tmp_path) -> None:
                    capture_output=True, timeout=600)
     assert sorted(p.name for p in (cache / "kernels").glob("flow_kernel_*")) == packages
     assert sorted(p.name for p in cache.rglob("*.nbc")) == compiled
+
+
+def _default_warm_sources() -> set[str]:
+    """The law modules of the built-in laws' kernels that ``flow warm`` compiles by default."""
+    from flow import warm
+    from flow.tangential import curvature_adjusted
+
+    sources = set()
+    for name in warm.BUILTIN_LAWS:
+        law = warm._builtin_law(name)
+        for shape_name in warm.BUILTIN_SHAPES:
+            shape = curvature_adjusted(shape_name).shape
+            sources.add(codegen.law_source(
+                law.w, law.F, shape.phi, shape.dphi, open_curves=False, topology=False,
+                step_control=False, constrained=law.constraint != "none")[0])
+    return sources
+
+
+def test_flow_warm_compiles_the_loop_of_every_shipped_case_of_a_built_in_law() -> None:
+    """Each case in ``cases/`` of a built-in law (no user expression) on closed curves runs a
+    kernel among those that ``flow warm`` with no argument compiles: its first run loads."""
+    from flow import warm
+    from flow.case import load_case
+
+    sources = _default_warm_sources()
+    covered = []
+    for directory in sorted((ROOT / "cases").glob("*/case.yaml")):
+        case = load_case(directory.parent)
+        if case.law.name not in warm.BUILTIN_LAWS and case.law.name != "position":
+            continue
+        if not np.all(case.state.closed) or case.topology.enabled or case.time.tolerance > 0:
+            continue
+        assert warm._kernel_source(case) in sources, directory.parent.name
+        covered.append(case.law.name)
+    assert {"curvature", "power", "affine", "position", "geodesic", "sharp-image"} <= set(covered)
