@@ -528,6 +528,10 @@ def load_kernel(w: Expression, f: Expression, phi: Expression, dphi: Expression,
                 _write_package(directory, name, _package_files(law_text, pointer_text))
                 module = sys.modules.get(f"{generic}.scheme") or _import(
                     directory, f"{generic}.scheme")
+                # numba registers how it types a C function (typeof of CFunc) in the module
+                # that its compiler's registries import; flow's command skips those when
+                # every function loads from the cache (flow._startup.fast_start).
+                import numba.experimental.function_type  # noqa: F401
                 pointers = _import(directory, f"{name}.pointers")
                 fns = tuple(getattr(pointers, n) for n in POINTER_NAMES)
                 return Kernel(module, values, tuple(slots), generic, fns,

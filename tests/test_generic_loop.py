@@ -141,6 +141,35 @@ def test_the_run_record_says_which_loop_ran(tmp_path, monkeypatch, generic_cache
         assert record["loops"][0]["kernel"].startswith("flow_kernel_")
 
 
+def test_flow_run_steps_in_the_generic_loop_loaded_from_the_cache(tmp_path, monkeypatch,
+                                                                  generic_cache) -> None:
+    """The command loads cached kernels without numba's compiler registries
+    (flow._startup.fast_start); the generic loop, its law's C functions and all, loaded so,
+    still runs: the second run compiles nothing, the first may."""
+    import json
+
+    from flowhelper import run_flow
+
+    from flow.io import read_series
+
+    monkeypatch.setenv("FLOW_CACHE_DIR", str(generic_cache))
+    monkeypatch.setenv(codegen.LOOP_ENV, "generic")
+    for out in (tmp_path / "first", tmp_path / "second"):
+        done = run_flow("run", "cases/fig8a-forced-left", "--set", "time.end=0.01", "--quiet",
+                        "--output", str(out))
+        assert done.returncode == 0, done.stderr
+        record = json.loads((out / "run.json").read_text())
+        assert [(r["from_step"], r["loop"]) for r in record["loops"]] == [(0, "generic")]
+    monkeypatch.setenv(codegen.LOOP_ENV, "inlined")
+    monkeypatch.delenv("FLOW_CACHE_DIR")
+    done = run_flow("run", "cases/fig8a-forced-left", "--set", "time.end=0.01", "--quiet",
+                    "--output", str(tmp_path / "own"))
+    assert done.returncode == 0, done.stderr
+    generic, own = read_series(tmp_path / "second"), read_series(tmp_path / "own")
+    assert len(generic) == len(own) > 2
+    assert np.array_equal(generic.points(-1), own.points(-1))
+
+
 def test_flow_warm_compiles_a_generic_loop_that_a_new_law_then_starts_in(tmp_path,
                                                                         monkeypatch) -> None:
     from flow import warm
