@@ -271,7 +271,6 @@ def find_intersection_brute_of(x, offsets, closed):
     return -1, -1
 
 
-@njit(cache=True, error_model="numpy")
 def find_intersection(x, offsets):
     """Return ``(i, j)``, ``i < j``, of two edges that touch or cross, or ``(-1, -1)``.
 
@@ -280,23 +279,61 @@ def find_intersection(x, offsets):
     Edges of one curve that share a vertex are not a crossing; edges of two curves are
     tested always. Each edge is entered in the cells of a uniform grid (cell size about
     twice the mean edge length) that its bounding box covers, and only edges sharing a cell
-    are tested: O(M) for curves with comparable edge lengths, where the all-pairs test costs
-    O(M^2) (seconds at M = 10^5). The smallest such pair is returned.
+    are tested: O(M log M) for curves with comparable edge lengths, where the all-pairs
+    test costs O(M^2) (seconds at M = 10^5). The smallest such pair is returned.
     """
-    return find_intersection_of(x, offsets, np.ones(offsets.size - 1, dtype=np.bool_))
+    return find_intersection_of(x, offsets, np.ones(len(offsets) - 1, dtype=np.bool_))
 
 
-@njit(cache=True, error_model="numpy")
 def find_intersection_of(x, offsets, closed):
     """:func:`find_intersection` of closed and open curves (``closed`` (C,) bool).
 
     An open curve has the edges ``offsets[c] + 1 .. offsets[c + 1] - 1``: no edge ends at
     its first point, and its first and last edges are not adjacent.
+
+    The entries (cell, edge) are built and scanned in compiled code and sorted by NumPy in
+    between, as one int64 ``cell << bits | edge`` each where that fits: NumPy's sort is
+    vectorized (about 6x as fast as numba's, and the cells' edges come out consecutive in
+    memory for the scan). The pair found does not depend on the order of the entries.
     """
+    x = np.asarray(x)
+    offsets = np.asarray(offsets, dtype=np.int64)
+    closed = np.asarray(closed, dtype=np.bool_)
     m = x.shape[0]
     if m < 64:
         return find_intersection_brute_of(x, offsets, closed)
     curve_of = _curve_of(offsets)
+    keys, edges, cells = _grid_entries(x, offsets, closed, curve_of)
+    i, j = _scan_cells(x, offsets, closed, curve_of, *_sort_entries(keys, edges, cells, m))
+    return int(i), int(j)
+
+
+def _sort_entries(keys, edges, cells, m, room=62):
+    """The entries ``(keys, edges)`` (edges ascending) sorted by key, then by edge.
+
+    Packed as ``key << bits | edge`` when ``cells`` cell numbers and ``m`` edge numbers fit
+    in ``room`` bits (below M ~ 1.5e6 always, as a grid has at most ~(M/2)^2 cells), else
+    sorted by key with a stable argsort: the same arrays.
+    """
+    bits = max(1, int(m - 1).bit_length())
+    if cells < 1 << max(0, room - bits):
+        packed = (keys << bits) | edges
+        packed.sort()
+        return packed >> bits, packed & ((1 << bits) - 1)
+    order = np.argsort(keys, kind="stable")
+    return keys[order], edges[order]
+
+
+@njit(cache=True, error_model="numpy")
+def _grid_entries(x, offsets, closed, curve_of):
+    """The (cell key, edge) entries of :func:`find_intersection_of`, and the number of cells.
+
+    Cells of about two mean edge lengths; only the occupied ones exist: each edge is
+    entered, once per cell its bounding box covers, as a (cell key, edge) entry, and the
+    entries are then sorted by key, so that the edges of a cell are consecutive. Memory and
+    time grow with the number of entries (about M), not with the area of the bounding box.
+    """
+    m = x.shape[0]
     x1min, x1max, x2min, x2max = x[0, 0], x[0, 0], x[0, 1], x[0, 1]
     length = 0.0
     for i in range(m):
@@ -307,19 +344,19 @@ def find_intersection_of(x, offsets, closed):
         if _no_edge(offsets, curve_of, closed, i):
             continue
         j = _start(offsets, curve_of, i)
-        length += math.hypot(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1])
-    # Cells of about two mean edge lengths; only the occupied ones exist: each edge is
-    # entered, once per cell its bounding box covers, as a (cell key, edge) entry, and the
-    # entries are sorted by key, so that the edges of a cell are consecutive. Memory and
-    # time grow with the number of entries (about M), not with the area of the bounding box.
+        d1, d2 = x[i, 0] - x[j, 0], x[i, 1] - x[j, 1]
+        length += math.sqrt(d1 * d1 + d2 * d2)
     h = 2.0 * length / m
     lo1 = np.empty(m, dtype=np.int64)
     hi1 = np.empty(m, dtype=np.int64)
     lo2 = np.empty(m, dtype=np.int64)
     hi2 = np.empty(m, dtype=np.int64)
     while True:
-        g1 = int((x1max - x1min) / h) + 1
-        g2 = int((x2max - x2min) / h) + 1
+        # Cell numbers by one multiplication: monotone in the coordinate, so the cells of
+        # two edges that cross both hold the crossing point's.
+        per = 1.0 / h
+        g1 = int((x1max - x1min) * per) + 1
+        g2 = int((x2max - x2min) * per) + 1
         total = 0
         for i in range(m):
             if _no_edge(offsets, curve_of, closed, i):
@@ -327,10 +364,10 @@ def find_intersection_of(x, offsets, closed):
                 lo1[i], hi1[i], lo2[i], hi2[i] = 0, -1, 0, -1
                 continue
             j = _start(offsets, curve_of, i)
-            lo1[i] = min(int((min(x[i, 0], x[j, 0]) - x1min) / h), g1 - 1)
-            hi1[i] = min(int((max(x[i, 0], x[j, 0]) - x1min) / h), g1 - 1)
-            lo2[i] = min(int((min(x[i, 1], x[j, 1]) - x2min) / h), g2 - 1)
-            hi2[i] = min(int((max(x[i, 1], x[j, 1]) - x2min) / h), g2 - 1)
+            lo1[i] = min(int((min(x[i, 0], x[j, 0]) - x1min) * per), g1 - 1)
+            hi1[i] = min(int((max(x[i, 0], x[j, 0]) - x1min) * per), g1 - 1)
+            lo2[i] = min(int((min(x[i, 1], x[j, 1]) - x2min) * per), g2 - 1)
+            hi2[i] = min(int((max(x[i, 1], x[j, 1]) - x2min) * per), g2 - 1)
             total += (hi1[i] - lo1[i] + 1) * (hi2[i] - lo2[i] + 1)
         # A few long edges would cover many small cells: coarser cells then.
         if total <= 8 * m or g1 * g2 <= m:
@@ -345,18 +382,24 @@ def find_intersection_of(x, offsets, closed):
                 keys[k] = c2 * g1 + c1
                 edges[k] = i
                 k += 1
-    order = np.argsort(keys, kind="mergesort")
+    return keys, edges, g1 * g2
+
+
+@njit(cache=True, error_model="numpy")
+def _scan_cells(x, offsets, closed, curve_of, keys, edges):
+    """The smallest pair of crossing edges that share a cell; entries sorted by key."""
+    total = keys.size
     best_i, best_j = -1, -1
     start = 0
     while start < total:
         stop = start + 1
-        key = keys[order[start]]
-        while stop < total and keys[order[stop]] == key:
+        key = keys[start]
+        while stop < total and keys[stop] == key:
             stop += 1
         for a in range(start, stop):
             for b in range(a + 1, stop):
-                i = min(edges[order[a]], edges[order[b]])
-                j = max(edges[order[a]], edges[order[b]])
+                i = min(edges[a], edges[b])
+                j = max(edges[a], edges[b])
                 if _adjacent(offsets, curve_of, closed, i, j):
                     continue
                 if best_i >= 0 and (i > best_i or (i == best_i and j >= best_j)):
@@ -368,7 +411,6 @@ def find_intersection_of(x, offsets, closed):
     return best_i, best_j
 
 
-@njit(cache=True, error_model="numpy")
 def find_self_intersection(x):
     """:func:`find_intersection` of the one closed polygon ``x`` (N, 2)."""
     return find_intersection(x, np.array([0, x.shape[0]], dtype=np.int64))

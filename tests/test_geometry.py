@@ -185,3 +185,38 @@ def test_grid_intersection_search_agrees_with_all_pairs(seed):
     found = find_self_intersection(x)
     assert found == find_self_intersection_brute(x)
     assert (found == (-1, -1)) == simple
+
+
+def test_the_grid_entries_sort_the_same_packed_or_not():
+    """Cell numbers packed with the edge numbers into one int64 sort, or (a grid too fine
+    for that) a stable argsort of the cells: the same arrays, by cell and then by edge."""
+    from flow.kernels import _sort_entries
+
+    rng = np.random.default_rng(5)
+    keys = rng.integers(0, 50, 400)
+    edges = np.sort(rng.integers(0, 300, 400))
+    packed = _sort_entries(keys, edges, 50, 300)
+    pairs = _sort_entries(keys, edges, 50, 300, room=0)
+    assert np.array_equal(packed[0], pairs[0]) and np.array_equal(packed[1], pairs[1])
+    order = np.lexsort((edges, keys))
+    assert np.array_equal(packed[0], keys[order]) and np.array_equal(packed[1], edges[order])
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_grid_search_of_several_curves_agrees_with_all_pairs(seed):
+    """Closed and open curves with the grid (M >= 64): the smallest crossing pair, or none."""
+    from flow.kernels import find_intersection_brute_of, find_intersection_of
+
+    rng = np.random.default_rng(seed)
+    sizes = rng.integers(20, 200, 3)
+    offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    centers = rng.random((3, 2)) * (8 if seed % 2 == 0 else 2.5)
+    parts = []
+    for n, c in zip(sizes, centers, strict=True):
+        t = np.sort(rng.random(n)) * 2 * np.pi
+        r = 1 + 0.2 * rng.random(n)
+        parts.append(c + np.stack([r * np.cos(t), r * np.sin(t)], axis=1))
+    x = np.concatenate(parts)
+    closed = rng.random(3) < 0.5
+    assert find_intersection_of(x, offsets, closed) == find_intersection_brute_of(
+        x, offsets, closed)
