@@ -272,11 +272,18 @@ class _Appended:
             self.offset += 32 + len(block)
             return start
         view = memoryview(data)
-        pieces = (view[k : k + size] for k in range(0, n, size))
-        if n >= _POOL_BLOCKS * size and (os.cpu_count() or 1) > 1:
-            blocks = list(_block_pool().map(self.compress, pieces, chunksize=16))
+        compress = self.compress
+        cores = os.cpu_count() or 1
+        if n >= _POOL_BLOCKS * size and cores > 1:
+            # A few runs of consecutive blocks per thread: one task per block would cost
+            # more in the pool's locks than LZ4 spends on it (~30 us for 32 KiB).
+            starts = range(0, n, size)
+            step = -(-len(starts) // (4 * cores))
+            runs = [starts[i : i + step] for i in range(0, len(starts), step)]
+            blocks = [block for run in _block_pool().map(
+                lambda run: [compress(view[k : k + size]) for k in run], runs) for block in run]
         else:
-            blocks = [self.compress(piece) for piece in pieces]
+            blocks = [compress(view[k : k + size]) for k in range(0, n, size)]
         lengths = [len(b) for b in blocks]
         self.chunks.append(struct.pack(f"<{3 + len(blocks)}Q", len(blocks), size, n % size,
                                        *lengths))
