@@ -16,6 +16,12 @@ Two costs of numba come before the first step of a run, and neither buys flow an
   uses it, e.g. for exact solutions).
 
 A library user's process (``import flow``) is left alone: its own numba code may need both.
+
+One cost of the C library's memory allocator comes with every snapshot of a large run: the
+fields, the points and the compressed blocks of a snapshot of 1e6 points are ~0.3 GB of
+arrays that are freed once it is written, and glibc gives the pages of such large blocks
+back to the kernel at once; the next snapshot then faults them in afresh (about 1 GB/s on
+this machine). :func:`keep_freed_memory` has ``flow run``'s process keep them for reuse.
 """
 
 from __future__ import annotations
@@ -86,3 +92,34 @@ def fast_start() -> None:
     load_overload._flow = True
     cache.load_overload = load_overload
     cpu.CPUContext.load_additional_registries = load_additional_registries
+
+
+#: glibc's ``mallopt`` parameters (malloc.h): M_TRIM_THRESHOLD, M_TOP_PAD, M_MMAP_THRESHOLD.
+_M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_THRESHOLD = -1, -2, -3
+#: Blocks up to this size come from the heap, whose free memory is reused (glibc's maximum
+#: on 64-bit systems, 32 MiB: the arrays of a curve of up to 4e6 points).
+_HEAP_BLOCKS = 32 << 20
+
+
+def keep_freed_memory() -> bool:
+    """Have glibc keep freed memory for the next snapshot (module docstring); True if it does.
+
+    Large blocks come from the heap and the heap is not trimmed while the process lives
+    (``mallopt``: mmap threshold 32 MiB, trim threshold 1 GiB, 64 MiB of padding at each
+    growth), which is what the environment variables ``MALLOC_MMAP_THRESHOLD_`` and
+    ``MALLOC_TRIM_THRESHOLD_`` set. Measured with ``flow bench --end-to-end``: a run of 1e6
+    points and 2 snapshots 0.2 s faster (2.6 -> 2.4 s). The process's memory stays at its
+    peak until it exits, which is the run's end. Does nothing where there is no glibc.
+    """
+    if not sys.platform.startswith("linux"):
+        return False
+    import ctypes
+
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):  # pragma: no cover - not glibc (musl has no mallopt)
+        return False
+    mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int
+    return all(mallopt(option, value) == 1 for option, value in (
+        (_M_MMAP_THRESHOLD, _HEAP_BLOCKS), (_M_TRIM_THRESHOLD, 1 << 30),
+        (_M_TOP_PAD, 64 << 20)))

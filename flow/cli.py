@@ -271,9 +271,10 @@ def warm_command(argv: Sequence[str]) -> int:
 
 
 def _run(args, stop: _StopFlag) -> int:
-    from flow._startup import fast_start
+    from flow._startup import fast_start, keep_freed_memory
 
     fast_start()
+    keep_freed_memory()
     from flow.runner import run_case
 
     from flow.errors import CaseError

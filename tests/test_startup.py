@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 import pyvista as pv
 
 from flow.runner import run_case
@@ -36,6 +37,7 @@ print(json.dumps({"status": result.status,
 COMPILE = """
 import json, sys
 import numpy as np
+import pytest
 from flow._startup import fast_start
 fast_start()
 from numba import njit
@@ -76,3 +78,33 @@ def test_a_fast_start_loads_the_cached_kernel_alone_and_runs_the_same(tmp_path):
 
 def test_a_compile_after_a_fast_start_loads_the_registries_without_the_blas_probe():
     assert _python(COMPILE) == {"value": 6.0, "registries": True, "blas": False}
+
+
+FAULTS = """
+import resource, sys
+import numpy as np
+import pytest
+from numpy._core.multiarray import _set_madvise_hugepage
+from flow._startup import keep_freed_memory
+_set_madvise_hugepage(False)  # count 4 KiB pages, not 2 MiB ones
+if sys.argv[1] == "keep":
+    assert keep_freed_memory()
+a = np.ones(2 << 20)  # 16 MiB
+b = np.ones(5 << 19)  # 20 MiB
+del a, b
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+c = np.ones(30 << 17)  # 30 MiB
+print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
+def test_flow_run_keeps_freed_memory_for_the_next_snapshot() -> None:
+    """After :func:`flow._startup.keep_freed_memory` a large array freed is memory the next
+    one reuses: no page faults, where glibc by default returns it to the kernel (one fault
+    per 4 KiB page of the new array, 7680 for 30 MiB)."""
+    faults = {mode: int(subprocess.run([sys.executable, "-c", FAULTS, mode], check=True,
+                                       capture_output=True, text=True).stdout)
+              for mode in ("default", "keep")}
+    assert faults["default"] > 7000
+    assert faults["keep"] < 100
