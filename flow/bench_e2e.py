@@ -10,7 +10,8 @@ is run once first), measured from the moment the process is started:
   and the 353 snapshots once more over an earlier run's output (``--force`` first deletes
   its 706 files);
 * ``large``: a circle of 1e6 points, 10 steps, the initial and final snapshots; the share of
-  the stepping;
+  the stepping in the whole process (``run.json``'s ``loop_time``) and in the run, timed in
+  this process once more (no import, no start-up);
 * ``ellipse``: curve shortening of the ellipse a = 2, b = 1 to t = 0.5 with the step chosen
   by accuracy (``time.tolerance``), at the N and tolerance that reach a relative area error
   (against the exact ``A = 2 pi - 2 pi t``) of 2e-4 and of 1e-6;
@@ -133,8 +134,10 @@ def large(points: int = 1_000_000, steps: int = 10) -> dict:
         record = json.loads((case / "output" / "run.json").read_text())
         total, loop, snapshots = _loop_share(case, [])
     return {"points": points, "steps": steps, "process_s": seconds,
-            "first_step_s": record["first_step_at"] - epoch, "run_s": total, "loop_s": loop,
-            "loop_share": loop / total, "snapshots": snapshots}
+            "first_step_s": record["first_step_at"] - epoch,
+            "process_loop_s": record["loop_time"],
+            "process_loop_share": record["loop_time"] / seconds, "run_s": total,
+            "loop_s": loop, "loop_share": loop / total, "snapshots": snapshots}
 
 
 def ellipse() -> list[dict]:
@@ -226,7 +229,9 @@ def report(figures: dict) -> str:
                      f"{f['over_earlier_s']:.2f} s")
     g = figures["large"]
     lines.append(f"circle of {g['points']} points, {g['steps']} steps, {g['snapshots']} snapshots: "
-                 f"{g['process_s']:.2f} s, stepping {100 * g['loop_share']:.0f} % of the run")
+                 f"{g['process_s']:.2f} s, stepping {100 * g['process_loop_share']:.0f} % of "
+                 f"the process, {100 * g['loop_share']:.0f} % of the run in process "
+                 f"({g['run_s']:.2f} s)")
     lines.append("ellipse a = 2, b = 1, curve shortening to t = 0.5, time.tolerance:")
     for row in figures["ellipse"]:
         lines.append(f"  area error {row['area_error']:.2e} (target {row['target']:.0e}): "

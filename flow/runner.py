@@ -258,6 +258,36 @@ def prepare_output(directory: Path, *, force: bool, resume: bool, where: str) ->
     return False
 
 
+#: Snapshots of at least this many points write their curve and edge files at once, in
+#: two threads (the writing and compressing release the GIL); below, the thread costs more
+#: than it saves.
+_PARALLEL_FILES = 100_000
+
+
+class _Call:
+    """``fn(*args)`` run in a thread of its own; :meth:`result` waits and re-raises."""
+
+    def __init__(self, fn, *args) -> None:
+        self._error: BaseException | None = None
+
+        def run() -> None:
+            try:
+                fn(*args)
+            except BaseException as error:  # raised in the caller's thread by result()
+                self._error = error
+
+        self._thread = threading.Thread(target=run, name="flow-output-edges")
+        self._thread.start()
+
+    def join(self) -> None:
+        self._thread.join()
+
+    def result(self) -> None:
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+
+
 class Output:
     """The files of a run's output directory, written snapshot by snapshot (see the module
     docstring): the curve and edge series, the history, curves and events tables.
@@ -402,15 +432,34 @@ class Output:
                       "omega": snapshot.omega, "curves": int(ids.size),
                       "next_curve_id": int(snapshot.next_id)}
         lines, cells = self._cells(snapshot)
-        self.series.write(snapshot.t, snapshot.step, xyz, lines=lines,
-                          point_data=point_data, cell_data=cell_data, field_data=field_data)
-        if self.edges is not None:
-            edge_data = {name: snapshot.fields[name][cells.edge] for name in EDGE_FIELDS}
-            edge_data["curve_id"] = ids[cells.curve]
-            self.edges.write(snapshot.t, snapshot.step, xyz, lines=cells.lines,
-                             cell_data=edge_data, field_data={"output_index": snapshot.index})
+        edges = None
+        if self.edges is not None and xyz.shape[0] >= _PARALLEL_FILES:
+            edges = _Call(self._write_edges, snapshot, xyz, ids, cells)  # meanwhile
+        try:
+            self.series.write(snapshot.t, snapshot.step, xyz, lines=lines,
+                              point_data=point_data, cell_data=cell_data,
+                              field_data=field_data)
+        finally:
+            if edges is not None:
+                edges.join()  # an error of the curve file first, then one of the edges'
+        if edges is not None:
+            edges.result()
+        elif self.edges is not None:
+            self._write_edges(snapshot, xyz, ids, cells)
         self.written += 1
         self.last_step = snapshot.step
+
+    def _write_edges(self, snapshot: Snapshot, xyz: np.ndarray, ids: np.ndarray,
+                     cells) -> None:
+        """The snapshot's ``edges_*.vtp``: one line cell per edge, the edge arrays."""
+        # Closed curves have an edge at every point (cells.edge is 0..M-1): the arrays as
+        # they are, without a copy (1e6 points: 4 arrays of 8 MB).
+        every = cells.edge.size == snapshot.x.shape[0]
+        edge_data = {name: (snapshot.fields[name] if every
+                            else snapshot.fields[name][cells.edge]) for name in EDGE_FIELDS}
+        edge_data["curve_id"] = ids[cells.curve]
+        self.edges.write(snapshot.t, snapshot.step, xyz, lines=cells.lines,
+                         cell_data=edge_data, field_data={"output_index": snapshot.index})
 
     def _history_row(self, snapshot: Snapshot, wall: float) -> dict[str, Any]:
         r = snapshot.fields["edge_length"]
@@ -726,6 +775,7 @@ def run_case(
         files.close()
         record(result.status, result.message, result.reason, result.steps,
                {"first_step_at": started_stepping[0] if started_stepping else None,
+                "loop_time": result.extras.get("loop_time"),
                 "loops": [{"from_step": step, "loop": kind, "kernel": name}
                           for step, kind, name in result.extras.get("loops", [])],
                 "reoriented_input": case.reoriented,

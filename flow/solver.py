@@ -427,7 +427,7 @@ def evolve(
                         oriented=oriented,
                         extras={"area0": stepper.area0,
                                 "length0": stepper.curves.stats[:, codes.LENGTH0].copy(),
-                                "loops": list(stepper.loops)},
+                                "loops": list(stepper.loops), "loop_time": run.loop_time},
                         events=run.events)
 
 
@@ -472,6 +472,7 @@ class _Loop:
         self.emitted: list[Snapshot] = [start] if start is not None and start_written else []
         self.code, self.reason, self.crossing = codes.REACHED, "end", None
         self.chunk = poll_steps or 1
+        self.loop_time = 0.0  # seconds in the calls of the compiled loop
         if start is None:
             self.emit(self.snapshot())
 
@@ -508,6 +509,7 @@ class _Loop:
         code = self.code = stepper.advance(target, land, budget)
         # Return to Python about every poll_seconds: grow or shrink the chunk of steps.
         spent = _time.perf_counter() - started
+        self.loop_time += spent
         if limit == "poll" and not self.poll_steps:
             self.chunk = max(1, int(self.chunk * min(4.0, self.poll_seconds / max(spent, 1e-9))))
         if code < 0:

@@ -52,6 +52,18 @@ def states(case):
              series.points(i)) for i in range(len(series))]
 
 
+def test_the_run_record_times_the_stepping(reference):
+    """``loop_time``: the seconds in the compiled loop's calls, a part of the run's wall time;
+    ``first_step_at`` falls between the start and the last update of the record."""
+    record = json.loads((reference / "output" / "run.json").read_text())
+    from datetime import datetime
+
+    assert 0.0 < record["loop_time"] < record["wall_time"]
+    started, updated = (datetime.strptime(record[k], "%Y-%m-%dT%H:%M:%S%z").timestamp()
+                        for k in ("started", "updated"))
+    assert started <= record["first_step_at"] <= updated + 1.0  # the record has seconds
+
+
 @pytest.mark.parametrize("calls", [1, 2, 7, 13])
 def test_stop_between_outputs_then_resume_equals_uninterrupted(tmp_path, reference, calls):
     case = make(tmp_path)
@@ -121,3 +133,36 @@ def test_a_clockwise_curve_is_reversed_and_reported(tmp_path):
     # The curve shrinks as the counter-clockwise circle would: radius sqrt(1 - 2 t).
     r_end = np.hypot(*series.points(-1).T).mean()
     assert abs(r_end - np.sqrt(1 - 2 * 0.01)) < 2e-3
+
+
+def _series_files(case, name):
+    from flow.io.vtp import read_vtp
+
+    return [read_vtp(p) for p in sorted((case / "output").glob(f"{name}_*.vtp"))]
+
+
+def test_curve_and_edge_files_written_at_once_are_the_files_written_in_turn(
+        tmp_path, reference, monkeypatch):
+    """Large snapshots write their two files in two threads (flow.runner._PARALLEL_FILES):
+    the same arrays as one after the other; an error of the edge file reaches the run."""
+    import flow.runner
+
+    monkeypatch.setattr(flow.runner, "_PARALLEL_FILES", 1)
+    case = make(tmp_path)
+    assert run_case(case).status == "finished"
+    for name in ("curve", "edges"):
+        got, want = _series_files(case, name), _series_files(reference, name)
+        assert len(got) == len(want) > 2
+        for a, b in zip(got, want, strict=True):
+            assert np.array_equal(a.points, b.points)
+            for data in ("point_data", "cell_data"):
+                x, y = getattr(a, data), getattr(b, data)
+                assert x.keys() == y.keys()
+                assert all(np.array_equal(x[k], y[k], equal_nan=True) for k in x)
+
+    def full_disk(self, *args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(flow.runner.Output, "_write_edges", full_disk)
+    with pytest.raises(OSError, match="No space left on device"):
+        run_case(make(tmp_path, "full"))
