@@ -264,7 +264,7 @@ def prepare_output(directory: Path, *, force: bool, resume: bool, where: str) ->
 _PARALLEL_FILES = 100_000
 
 
-class _Call:
+class _InThread:
     """``fn(*args)`` run in a thread of its own; :meth:`result` waits and re-raises."""
 
     def __init__(self, fn, *args) -> None:
@@ -434,7 +434,7 @@ class Output:
         lines, cells = self._cells(snapshot)
         edges = None
         if self.edges is not None and xyz.shape[0] >= _PARALLEL_FILES:
-            edges = _Call(self._write_edges, snapshot, xyz, ids, cells)  # meanwhile
+            edges = _InThread(self._write_edges, snapshot, xyz, ids, cells)  # meanwhile
         try:
             self.series.write(snapshot.t, snapshot.step, xyz, lines=lines,
                               point_data=point_data, cell_data=cell_data,

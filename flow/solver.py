@@ -606,7 +606,13 @@ class _Loop:
                     final = self.snapshot()
                 else:
                     final = self.snapshot(x=stepper.x_prev, ts=t - stepper.dt, steps=step - 1)
+        elif self.emitted and self.emitted[0].step == step:
+            final = self.emitted[0]  # written already
         else:
+            # The last snapshot is written or queued: this loop lets go of its arrays before
+            # the final state's are made, which may then reuse their memory (1e6 points:
+            # 0.1 GB that is not faulted in afresh).
+            self.emitted.clear()
             final = self.snapshot()
         status, message = _message(self.reason, **values)
         if not self.emitted or self.emitted[0].step != final.step:
