@@ -37,6 +37,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 FIG4A = ROOT / "cases" / "fig4a-curvature-left"
 
+#: The environment of a warm-up run: the case's own loop compiled there and then, not a start
+#: in the generic loop with a compile in the background that the timed runs would share
+#: the machine with (flow.codegen.load_kernel).
+WARM = {"FLOW_LOOP": "inlined"}
+
 #: (target relative area error, N, tolerance, lambda) of the ellipse problem; measured here.
 ELLIPSE_RUNS = ((2e-4, 64, 1e-6, 1.0), (1e-6, 850, 1e-8, 0.1))
 
@@ -99,7 +104,7 @@ def fig4a(repeat: int = 5) -> dict:
             def args(out: Path, extra=extra) -> list[str]:
                 return ["run", str(FIG4A), "--output", str(out), "--quiet", *extra]
 
-            _flow(*args(Path(tmp) / f"o{next(runs)}"))  # warm
+            _flow(*args(Path(tmp) / f"o{next(runs)}"), env=WARM)
             best, first = math.inf, math.inf
             for _ in range(repeat):
                 out = Path(tmp) / f"o{next(runs)}"
@@ -129,7 +134,7 @@ def large(points: int = 1_000_000, steps: int = 10) -> dict:
         case = _case(Path(tmp) / "big", f"curve: {{type: circle, radius: 1, points: {points}}}\n"
                      f"time: {{step: {tau}, end: {steps * tau}}}\n")
         args = ["run", str(case), "--force", "--quiet"]
-        _flow(*args)  # warm (the kernel of this case)
+        _flow(*args, env=WARM)
         seconds, _, epoch = _flow(*args)
         record = json.loads((case / "output" / "run.json").read_text())
         total, loop, snapshots = _loop_share(case, [])
@@ -150,7 +155,7 @@ def ellipse() -> list[dict]:
                          f"time: {{step: adaptive, tolerance: {tol}, lambda: {lam}, end: 0.5}}\n"
                          "output: {every: 1}\n")
             args = ["run", str(case), "--force", "--quiet"]
-            _flow(*args)  # warm
+            _flow(*args, env=WARM)
             seconds = min(_flow(*args)[0] for _ in range(3))
             area = float(read_series(case).field(-1, "area"))
             error = abs(area / math.pi - 1.0)
