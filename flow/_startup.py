@@ -107,9 +107,10 @@ def keep_freed_memory() -> bool:
     Large blocks come from the heap and the heap is not trimmed while the process lives
     (``mallopt``: mmap threshold 32 MiB, trim threshold 1 GiB, 64 MiB of padding at each
     growth), which is what the environment variables ``MALLOC_MMAP_THRESHOLD_`` and
-    ``MALLOC_TRIM_THRESHOLD_`` set. Measured with ``flow bench --end-to-end``: a run of 1e6
-    points and 2 snapshots 0.2 s faster (2.6 -> 2.4 s). The process's memory stays at its
-    peak until it exits, which is the run's end. Does nothing where there is no glibc.
+    ``MALLOC_TRIM_THRESHOLD_`` set. Measured in ``flow run`` processes of a circle of 1e6
+    points, 10 steps and 2 snapshots, with and without, alternated four times: 2.31-2.39 s
+    against 2.52-2.67 s. The process's memory stays at its peak until it exits, which is
+    the run's end. Does nothing where there is no glibc.
     """
     if not sys.platform.startswith("linux"):
         return False
