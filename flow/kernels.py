@@ -1,7 +1,8 @@
 """Compiled primitives of the Section 5 scheme (numba, ``cache=True``).
 
 Everything here takes arrays and floats and fills preallocated arrays: no case
-objects, no Python callbacks. Symbols follow :mod:`flow.geometry`: vertex ``i``
+objects, no Python callbacks. The crossing search (:func:`find_intersection_of`) is the
+one driver in Python: two compiled parts with NumPy's sort between them. Symbols follow :mod:`flow.geometry`: vertex ``i``
 is ``x[i]``, edge ``i`` joins ``x[i-1]`` and ``x[i]`` (indices modulo N), vertex
 ``i`` sits between edges ``i`` and ``i+1``.
 """
@@ -312,8 +313,9 @@ def _sort_entries(keys, edges, cells, m, room=62):
     """The entries ``(keys, edges)`` (edges ascending) sorted by key, then by edge.
 
     Packed as ``key << bits | edge`` when ``cells`` cell numbers and ``m`` edge numbers fit
-    in ``room`` bits (below M ~ 1.5e6 always, as a grid has at most ~(M/2)^2 cells), else
-    sorted by key with a stable argsort: the same arrays.
+    in ``room`` bits (for one curve of up to ~2e6 points always: its grid has at most
+    ~(M/2)^2 cells; curves far apart can need more), else sorted by key with a stable
+    argsort: the same arrays.
     """
     bits = max(1, int(m - 1).bit_length())
     if cells < 1 << max(0, room - bits):

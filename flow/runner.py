@@ -24,6 +24,7 @@ valid whenever the process dies; see :mod:`flow.io` for when data is synced to d
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import math
 import os
@@ -264,30 +265,6 @@ def prepare_output(directory: Path, *, force: bool, resume: bool, where: str) ->
 _PARALLEL_FILES = 100_000
 
 
-class _InThread:
-    """``fn(*args)`` run in a thread of its own; :meth:`result` waits and re-raises."""
-
-    def __init__(self, fn, *args) -> None:
-        self._error: BaseException | None = None
-
-        def run() -> None:
-            try:
-                fn(*args)
-            except BaseException as error:  # raised in the caller's thread by result()
-                self._error = error
-
-        self._thread = threading.Thread(target=run, name="flow-output-edges")
-        self._thread.start()
-
-    def join(self) -> None:
-        self._thread.join()
-
-    def result(self) -> None:
-        self._thread.join()
-        if self._error is not None:
-            raise self._error
-
-
 class Output:
     """The files of a run's output directory, written snapshot by snapshot (see the module
     docstring): the curve and edge series, the history, curves and events tables.
@@ -432,20 +409,22 @@ class Output:
                       "omega": snapshot.omega, "curves": int(ids.size),
                       "next_curve_id": int(snapshot.next_id)}
         lines, cells = self._cells(snapshot)
-        edges = None
+        # Large snapshots: the edge file in a thread of its own meanwhile; leaving the block
+        # waits for it (an error of the curve file is raised first, then one of the edges').
+        aside = None
         if self.edges is not None and xyz.shape[0] >= _PARALLEL_FILES:
-            edges = _InThread(self._write_edges, snapshot, xyz, ids, cells)  # meanwhile
-        try:
+            from concurrent.futures import ThreadPoolExecutor
+
+            aside = ThreadPoolExecutor(1, thread_name_prefix="flow-output-edges")
+        with aside or contextlib.nullcontext():
+            edges = aside.submit(self._write_edges, snapshot, xyz, ids, cells) if aside else None
             self.series.write(snapshot.t, snapshot.step, xyz, lines=lines,
                               point_data=point_data, cell_data=cell_data,
                               field_data=field_data)
-        finally:
             if edges is not None:
-                edges.join()  # an error of the curve file first, then one of the edges'
-        if edges is not None:
-            edges.result()
-        elif self.edges is not None:
-            self._write_edges(snapshot, xyz, ids, cells)
+                edges.result()
+            elif self.edges is not None:
+                self._write_edges(snapshot, xyz, ids, cells)
         self.written += 1
         self.last_step = snapshot.step
 
