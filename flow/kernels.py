@@ -389,7 +389,13 @@ def _grid_entries(x, offsets, closed, curve_of):
 
 @njit(cache=True, error_model="numpy")
 def _scan_cells(x, offsets, closed, curve_of, keys, edges):
-    """The smallest pair of crossing edges that share a cell; entries sorted by key."""
+    """The smallest pair of crossing edges that share a cell.
+
+    The entries are sorted by key and, within a cell, by edge (:func:`_sort_entries`): a
+    pair ``(edges[a], edges[b])``, ``a < b``, has its smaller edge first, so that the scan
+    of a cell stops where no pair can be smaller than the best one found (curves of long
+    crossing edges, where a cell holds many, take time linear in their entries then).
+    """
     total = keys.size
     best_i, best_j = -1, -1
     start = 0
@@ -399,16 +405,19 @@ def _scan_cells(x, offsets, closed, curve_of, keys, edges):
         while stop < total and keys[stop] == key:
             stop += 1
         for a in range(start, stop):
+            i = edges[a]
+            if best_i >= 0 and i > best_i:
+                break
             for b in range(a + 1, stop):
-                i = min(edges[a], edges[b])
-                j = max(edges[a], edges[b])
+                j = edges[b]
+                if best_i >= 0 and i == best_i and j >= best_j:
+                    break
                 if _adjacent(offsets, curve_of, closed, i, j):
-                    continue
-                if best_i >= 0 and (i > best_i or (i == best_i and j >= best_j)):
                     continue
                 if _edges_cross(x, _start(offsets, curve_of, i), i,
                                 _start(offsets, curve_of, j), j):
                     best_i, best_j = i, j
+                    break  # the next pairs of edge i have larger partners
         start = stop
     return best_i, best_j
 

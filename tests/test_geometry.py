@@ -187,6 +187,37 @@ def test_grid_intersection_search_agrees_with_all_pairs(seed):
     assert (found == (-1, -1)) == simple
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_the_grid_search_of_long_crossing_edges_agrees_with_all_pairs(seed):
+    """Random points (edges across the square, cells of thousands of entries, crossings
+    everywhere): the scan stops in each cell where no smaller pair can follow, and still
+    finds the smallest crossing pair; also among three curves, one of them open."""
+    from flow.kernels import find_intersection_brute_of, find_intersection_of
+
+    rng = np.random.default_rng(100 + seed)
+    x = rng.random((3000, 2))
+    for offsets, closed in (([0, 3000], [True]), ([0, 700, 1900, 3000], [True, False, True])):
+        offsets, closed = np.array(offsets, dtype=np.int64), np.array(closed)
+        found = find_intersection_of(x, offsets, closed)
+        assert found == find_intersection_brute_of(x, offsets, closed) != (-1, -1)
+
+
+def test_the_grid_search_finds_a_smaller_pair_in_a_later_cell():
+    """A long edge crossed low down (an earlier cell) by an edge of a later curve and high up
+    (a later cell) by one of an earlier curve: the smaller pair is the one found later."""
+    from flow.kernels import find_intersection_brute_of, find_intersection_of
+
+    steps = 0.1 * np.arange(1, 31)
+    long_edge = np.r_[[[0.0, 0.0], [0.0, 10.0]], np.c_[steps, np.full(30, 10.0)]]
+    high = np.r_[[[-0.05, 9.0]], np.c_[steps - 0.05, np.full(30, 9.0)]]
+    low = np.r_[[[-0.05, 1.0]], np.c_[steps - 0.05, np.full(30, 1.0)]]
+    x = np.concatenate([long_edge, high, low])
+    offsets = np.array([0, 32, 63, 94], dtype=np.int64)
+    closed = np.zeros(3, dtype=bool)
+    assert find_intersection_of(x, offsets, closed) == (1, 33)
+    assert find_intersection_brute_of(x, offsets, closed) == (1, 33)
+
+
 def test_the_grid_entries_sort_the_same_packed_or_not():
     """Cell numbers packed with the edge numbers into one int64 sort, or (a grid too fine
     for that) a stable argsort of the cells: the same arrays, by cell and then by edge."""
