@@ -37,7 +37,6 @@ print(json.dumps({"status": result.status,
 COMPILE = """
 import json, sys
 import numpy as np
-import pytest
 from flow._startup import fast_start
 fast_start()
 from numba import njit
@@ -83,7 +82,6 @@ def test_a_compile_after_a_fast_start_loads_the_registries_without_the_blas_prob
 FAULTS = """
 import resource, sys
 import numpy as np
-import pytest
 from numpy._core.multiarray import _set_madvise_hugepage
 from flow._startup import keep_freed_memory
 _set_madvise_hugepage(False)  # count 4 KiB pages, not 2 MiB ones
