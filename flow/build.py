@@ -549,7 +549,7 @@ class InitialCurves:
 def build_curves(document: Any, resolved: dict, where: str, directory: Path) -> InitialCurves:
     """The initial curves of a case: each checked simple, all disjoint, the closed ones oriented
     by nesting; an open curve runs as given, from its first point to its last."""
-    from flow.geometry import compute_tangent_angles
+    from flow.geometry import compute_total_turning
     from flow.kernels import find_intersection_of
 
     sections = curve_sections(resolved)
@@ -634,7 +634,7 @@ def build_curves(document: Any, resolved: dict, where: str, directory: Path) -> 
         if not closed[c]:
             turning.append(0.0)  # an open curve keeps no total turning
             continue
-        total = compute_tangent_angles(x)[1]
+        total = compute_total_turning(x)
         m = round(abs(total) / (2.0 * np.pi))
         if given is not None and given != m:
             raise case_error(where, f"{name}.turning_number", given, f"the initial curve's tangent "

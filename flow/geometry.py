@@ -52,6 +52,15 @@ def compute_tangent_angles(x: FloatArray) -> tuple[FloatArray, float]:
     return nu, float(nu[-1] + turn[-1] - nu[0])
 
 
+def compute_total_turning(x: FloatArray) -> float:
+    """The total turning ``nu_{N+1} - nu_1`` of :func:`compute_tangent_angles` alone: the sum
+    of the turns between consecutive edges (``arctan2`` needs no unit tangents)."""
+    d = x - np.roll(x, 1, axis=0)
+    e = np.roll(d, -1, axis=0)
+    return float(np.sum(np.arctan2(d[:, 0] * e[:, 1] - d[:, 1] * e[:, 0],
+                                   d[:, 0] * e[:, 0] + d[:, 1] * e[:, 1])))
+
+
 def compute_dual_angles(x: FloatArray) -> FloatArray:
     """``nu*_i = (nu_i + nu_{i+1}) / 2`` at the vertices."""
     nu, turning = compute_tangent_angles(x)

@@ -50,6 +50,7 @@ def test_numpy_geometry_agrees_with_kernel(seed, n):
     np.testing.assert_allclose(c["k"], k, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(c["k_dual"], k_dual, rtol=1e-12, atol=1e-12)
     assert c["turning"] == pytest.approx(turning, abs=1e-13)
+    assert geo.compute_total_turning(x) == pytest.approx(turning, abs=1e-12)
     assert c["length"] == pytest.approx(geo.compute_length(x), rel=1e-14)
     assert c["area"] == pytest.approx(geo.compute_area(x), rel=1e-13)
     assert c["i_min"] == int(np.argmin(r))
@@ -251,3 +252,16 @@ def test_the_grid_search_of_several_curves_agrees_with_all_pairs(seed):
     closed = rng.random(3) < 0.5
     assert find_intersection_of(x, offsets, closed) == find_intersection_brute_of(
         x, offsets, closed)
+
+
+@pytest.mark.parametrize("windings", [-2, -1, 1, 3])
+def test_total_turning_counts_the_windings_of_a_curve_run_round_several_times(windings):
+    # A circle run round |m| times (shifted a little each round so no vertex repeats): the
+    # tangent turns 2 pi m; a figure eight turns 0.
+    n = 90 * abs(windings)
+    s = np.arange(n) / n * 2 * np.pi * windings
+    x = np.stack([np.cos(s), np.sin(s)], axis=1) * (1 + 0.01 * np.arange(n) / n)[:, None]
+    assert geo.compute_total_turning(x) == pytest.approx(2 * np.pi * windings, abs=1e-9)
+    s = np.linspace(0, 2 * np.pi, 200, endpoint=False)
+    eight = np.stack([np.sin(s), np.sin(s) * np.cos(s)], axis=1)
+    assert geo.compute_total_turning(eight) == pytest.approx(0.0, abs=1e-9)

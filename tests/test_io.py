@@ -283,6 +283,39 @@ def test_large_arrays_compressed_by_threads_give_the_same_file(tmp_path, compres
         == xyz.tobytes()
 
 
+@pytest.mark.parametrize("compression", COMPRESSIONS)
+def test_a_large_file_written_while_it_is_compressed_is_the_same_file_but_for_blanks(
+        tmp_path, compression, monkeypatch):
+    # A file of _STREAM_BYTES or more goes to disk array by array after room for its head;
+    # the head is then padded with blanks before the "_" that opens the appended data.
+    xyz = awkward_floats(3 * 5000, 10).reshape(5000, 3)
+    data = {"k": awkward_floats(5000, 11), "normal": awkward_floats(3 * 5000, 12).reshape(-1, 3)}
+    lines = (np.append(np.arange(5000), 0), np.array([0, 5001]))
+    fields = {"name": "strange \u00e9 name", "dt": 0.25}
+    joined = write_vtp(tmp_path / "joined.vtp", xyz, lines, point_data=data,
+                       field_data=fields, time=1.5, compression=compression, block_size=1024)
+    monkeypatch.setattr(flow.io.vtp, "_STREAM_BYTES", xyz.nbytes)
+    monkeypatch.setattr(flow.io.vtp, "_WRITEBACK_BYTES", 10_000)  # sent to disk meanwhile
+    streamed = write_vtp(tmp_path / "streamed.vtp", xyz, lines, point_data=data,
+                         field_data=fields, time=1.5, compression=compression, block_size=1024)
+    a, b = (tmp_path / "joined.vtp").read_bytes(), (tmp_path / "streamed.vtp").read_bytes()
+    assert (joined, streamed) == (len(a), len(b)) and streamed > joined
+    tag = b'<AppendedData encoding="raw">\n'
+    start = b.index(tag) + len(tag)
+    underscore = b.index(b"_", start)
+    assert set(b[start:underscore]) == {ord(" ")}
+    assert b[:start] + b"   " + b[underscore:] == a
+    for path in (tmp_path / "joined.vtp", tmp_path / "streamed.vtp"):
+        poly = vtk_read(path)
+        assert vtk_to_numpy(poly.GetPoints().GetData()).tobytes() == xyz.tobytes()
+        assert vtk_to_numpy(poly.GetPointData().GetArray("normal")).tobytes() \
+            == data["normal"].tobytes()
+        back = read_vtp(path)
+        assert back.points.tobytes() == xyz.tobytes()
+        assert back.point_data["k"].tobytes() == data["k"].tobytes()
+        assert back.field_data["name"] == ["strange \u00e9 name"]
+
+
 def test_compression_shrinks_smooth_data_and_none_is_raw(tmp_path):
     theta = np.linspace(0, 2 * np.pi, 20000, endpoint=False)
     xyz = np.column_stack([np.cos(theta), np.sin(theta), np.zeros_like(theta)])

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from pvhelper import require_pvpython, run_pvpython
 
+import flow.io.vtp
 from flow.io import COMPRESSIONS, SeriesWriter, curve_lines, edge_lines
 
 pytestmark = pytest.mark.paraview
@@ -173,26 +174,40 @@ def paraview_view(tmp_path_factory) -> tuple[dict, Path]:
     require_pvpython()
     root = tmp_path_factory.mktemp("compressions")
     cells = edge_lines(OFFSETS, CLOSED)
-    for compression in COMPRESSIONS:
-        with (SeriesWriter(root / compression, compression=compression) as curves,
-              SeriesWriter(root / compression, "edges", compression=compression) as edges):
-            for i, t in enumerate(TIMES):
-                s = state(i)
-                curves.write(t, i, s["x"], lines=curve_lines(OFFSETS, CLOSED),
-                             point_data={"curvature": s["curvature"], "normal": s["normal"]},
-                             cell_data={"curve_id": IDS})
-                edges.write(t, i, s["x"], lines=cells.lines,
-                            cell_data={"edge_length": np.arange(cells.edge.size) + 0.5 * i,
-                                       "curve_id": IDS[cells.curve]})
-    done = run_pvpython(SERIES_SCRIPT, *(root / c for c in COMPRESSIONS), workdir=root,
+    for layout in LAYOUTS:
+        compression = layout.removesuffix("-streamed")
+        with pytest.MonkeyPatch.context() as patch:
+            if layout.endswith("-streamed"):  # the layout of large files, at any size
+                patch.setattr(flow.io.vtp, "_STREAM_BYTES", 0)
+                patch.setattr(flow.io.vtp, "_WRITEBACK_BYTES", 100)
+            with (SeriesWriter(root / layout, compression=compression) as curves,
+                  SeriesWriter(root / layout, "edges", compression=compression) as edges):
+                for i, t in enumerate(TIMES):
+                    s = state(i)
+                    curves.write(t, i, s["x"], lines=curve_lines(OFFSETS, CLOSED),
+                                 point_data={"curvature": s["curvature"],
+                                             "normal": s["normal"]},
+                                 cell_data={"curve_id": IDS})
+                    edges.write(t, i, s["x"], lines=cells.lines,
+                                cell_data={"edge_length": np.arange(cells.edge.size) + 0.5 * i,
+                                           "curve_id": IDS[cells.curve]})
+    done = run_pvpython(SERIES_SCRIPT, *(root / c for c in LAYOUTS), workdir=root,
                         timeout=180)
     return result_of(done), root
 
 
-@pytest.mark.parametrize("compression", COMPRESSIONS)
-def test_pvpython_reads_each_compression_as_pvd_and_as_file_group(paraview_view, compression):
-    result, _ = paraview_view
-    curve = result[compression]["curve"]
+#: Each compression, written as small files are and as large ones are (streamed: blanks
+#: before the ``_`` of the appended data, see flow.io.vtp._Sink).
+LAYOUTS = [*COMPRESSIONS, *(f"{c}-streamed" for c in COMPRESSIONS)]
+
+
+@pytest.mark.parametrize("layout", LAYOUTS)
+def test_pvpython_reads_each_compression_as_pvd_and_as_file_group(paraview_view, layout):
+    result, root = paraview_view
+    if layout.endswith("-streamed"):
+        first = (root / layout / "curve_000000.vtp").read_bytes()
+        assert b'<AppendedData encoding="raw">\n' + b" " * 20 in first  # the padded head
+    curve = result[layout]["curve"]
     assert curve["pvd_times"] == TIMES
     # The file group has no index: ParaView takes each file's time from TimeValue.
     assert curve["group_times"] == TIMES
@@ -207,10 +222,10 @@ def test_pvpython_reads_each_compression_as_pvd_and_as_file_group(paraview_view,
         assert view["time"] == [t] and view["TimeValue"] == [t]
 
 
-@pytest.mark.parametrize("compression", COMPRESSIONS)
-def test_pvpython_colours_edges_by_cell_data(paraview_view, compression):
+@pytest.mark.parametrize("layout", LAYOUTS)
+def test_pvpython_colours_edges_by_cell_data(paraview_view, layout):
     result, _ = paraview_view
-    edges = result[compression]["edges"]
+    edges = result[layout]["edges"]
     assert edges["pvd_times"] == TIMES and edges["group_times"] == TIMES
     cells = edge_lines(OFFSETS, CLOSED)
     view = edges["pvd"]

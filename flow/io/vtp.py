@@ -27,6 +27,14 @@ one UInt64 byte count followed by the bytes. ``offset`` attributes count from th
 ``_`` that opens the appended data. The ``offsets`` array of a cell array stores the end of each
 cell (``offsets[1:]`` of the CSR offsets; the leading 0 is implicit), as in file version 1.0.
 
+A file of at least 16 MiB of arrays (a snapshot of ~2e5 points) is written while it is
+compressed: after room for the longest XML head it can have, each array as soon as its blocks
+are made, its pages handed to the disk every 8 MiB (Linux's ``sync_file_range``, which does
+not wait); then the head, padded with blanks before the ``_`` (VTK's parser and
+:func:`read_vtp` skip blanks there). The disk then writes while the rest is compressed: a
+curve file of 1e6 points is written and synced in ~0.3 s instead of ~0.42 s here, and no
+more than one array's blocks are held in memory.
+
 References
 ----------
 VTK File Formats, "XML File Formats" (https://docs.vtk.org, "VTK File Formats"); VTK's
@@ -234,6 +242,11 @@ def _block_pool() -> ThreadPoolExecutor:
     return _pool[1]
 #: Below this many appended bytes a file is joined in memory and written in one call.
 _JOIN_BYTES = 1 << 20
+#: A file of at least this many bytes of arrays is written while it is compressed (each
+#: array as soon as its blocks are), after room for its XML head (see :class:`_Sink`).
+_STREAM_BYTES = 16 << 20
+#: A large file's pages are sent to the disk every this many bytes written.
+_WRITEBACK_BYTES = 8 << 20
 
 
 @functools.lru_cache(maxsize=4096)
@@ -249,26 +262,40 @@ def _data_array_start(indent: str, name: str, dtype: np.dtype, components: int,
 
 
 class _Appended:
-    """Collect the appended data of a file and the XML elements that point into it."""
+    """Collect the appended data of a file and the XML elements that point into it.
 
-    def __init__(self, compress: Callable[[memoryview], bytes] | None, block_size: int) -> None:
+    With a ``sink``, each array goes to the file as soon as its blocks are made (see
+    :class:`_Sink`) instead of being kept for one write at the end.
+    """
+
+    def __init__(self, compress: Callable[[memoryview], bytes] | None, block_size: int,
+                 sink: _Sink | None = None) -> None:
         self.compress = compress
         self.block_size = block_size
         self.chunks: list[memoryview | bytes] = []
         self.offset = 0
+        self.sink = sink
 
-    def add(self, data: memoryview | bytes) -> int:
+    def _emit(self, *parts: memoryview | bytes) -> None:
+        if self.sink is None:
+            self.chunks += parts
+        else:
+            self.sink.write(parts)
+
+    def add(self, data: memoryview | bytes | npt.NDArray[Any]) -> int:
         """Append one array's header and (compressed) blocks; return its ``offset`` attribute."""
+        if isinstance(data, np.ndarray):
+            data = _raw_bytes(data)
         start = self.offset
         n = len(data)
         if self.compress is None:
-            self.chunks += (struct.pack("<Q", n), data)
+            self._emit(struct.pack("<Q", n), data)
             self.offset += 8 + n
             return start
         size = self.block_size
         if 0 < n <= size:  # one block (every array of a curve of up to 4096 points)
             block = self.compress(data)
-            self.chunks += (_ONE_BLOCK.pack(1, size, n % size, len(block)), block)
+            self._emit(_ONE_BLOCK.pack(1, size, n % size, len(block)), block)
             self.offset += 32 + len(block)
             return start
         view = memoryview(data)
@@ -285,9 +312,8 @@ class _Appended:
         else:
             blocks = [compress(view[k : k + size]) for k in range(0, n, size)]
         lengths = [len(b) for b in blocks]
-        self.chunks.append(struct.pack(f"<{3 + len(blocks)}Q", len(blocks), size, n % size,
-                                       *lengths))
-        self.chunks += blocks
+        self._emit(struct.pack(f"<{3 + len(blocks)}Q", len(blocks), size, n % size, *lengths),
+                   *blocks)
         self.offset += 8 * (3 + len(blocks)) + sum(lengths)
         return start
 
@@ -297,7 +323,7 @@ class _Appended:
         """``<DataArray .../>`` for a numeric array of shape (n,) or (n, k)."""
         start = _data_array_start(indent, name, a.dtype, a.shape[1] if a.ndim == 2 else 0,
                                   a.shape[0] if tuples else -1)
-        return f'{start}{self.add(_raw_bytes(a))}"/>\n'
+        return f'{start}{self.add(a)}"/>\n'
 
     def string_array(self, name: str, values: list[str], indent: str) -> str:
         """``<Array type="String" .../>``: each value in UTF-8 followed by a NUL byte (VTK's)."""
@@ -306,6 +332,58 @@ class _Appended:
             f'{indent}<Array type="String" Name={_quoted(name)} '
             f'NumberOfTuples="{len(values)}" format="appended" offset="{self.add(data)}"/>\n'
         )
+
+
+class _Widest(_Appended):
+    """Every offset as long as one can be (20 digits: UInt64): the longest the XML can get."""
+
+    def __init__(self) -> None:
+        super().__init__(None, 1)
+
+    def add(self, data: memoryview | bytes | npt.NDArray[Any]) -> int:
+        return 10**20 - 1
+
+
+class _Sink:
+    """The appended data of a large file, written as it is made; its pages are sent to the disk
+    every :data:`_WRITEBACK_BYTES` (Linux's ``sync_file_range``, which starts the writeback
+    and does not wait for it), so the disk writes while the next arrays are compressed and
+    the sync that makes the file durable finds little left to write."""
+
+    def __init__(self, f: Any, start: int) -> None:
+        self.f = f
+        self.written = self.sent = start
+        self.writeback = _writeback()
+
+    def write(self, parts: tuple[memoryview | bytes, ...]) -> None:
+        self.f.writelines(parts)
+        self.written += sum(len(p) for p in parts)
+        if self.writeback is not None and self.written - self.sent >= _WRITEBACK_BYTES:
+            self.f.flush()
+            self.writeback(self.f.fileno(), self.sent, self.written - self.sent)
+            self.sent = self.written
+
+
+@functools.cache
+def _writeback() -> Callable[[int, int, int], int] | None:
+    """``sync_file_range(fd, offset, nbytes, SYNC_FILE_RANGE_WRITE)``, or None off Linux."""
+    if not sys.platform.startswith("linux"):
+        return None
+    import ctypes  # only for large files: a few ms of import
+
+    try:
+        function = ctypes.CDLL(None, use_errno=True).sync_file_range
+    except (OSError, AttributeError):  # pragma: no cover - no such C library function
+        return None
+    function.argtypes = (ctypes.c_int, ctypes.c_int64, ctypes.c_int64, ctypes.c_uint)
+    function.restype = ctypes.c_int
+    start_writeback = 2  # SYNC_FILE_RANGE_WRITE: start writing the dirty pages, do not wait
+
+    def send(fd: int, offset: int, nbytes: int) -> int:
+        # A hint: a failure (a file system without it) leaves the pages to the later sync.
+        return function(fd, offset, nbytes, start_writeback)
+
+    return send
 
 
 def _numeric(where: str, value: Any, rows: int) -> npt.NDArray[Any]:
@@ -485,56 +563,77 @@ def write_vtp(
             if not isinstance(k, str) or not k:
                 raise ValueError(f"{what} name {k!r}: must be a non-empty str")
 
-    out = _Appended(compress, int(block_size))
     compressor = f" compressor={_quoted(_COMPRESSOR_NAME[compression])}" if compress else ""
-    xml = [
-        ('<?xml version="1.0"?>\n'
-        f'<VTKFile type="PolyData" version="1.0" byte_order="LittleEndian" '
-        f'header_type="UInt64"{compressor}>\n'
-        "  <PolyData>\n")
-    ]
-    if fdata:
-        xml.append("    <FieldData>\n")
-        for k, v in fdata.items():
-            xml.append(
-                out.string_array(k, v, " " * 6)
-                if isinstance(v, list)
-                else out.data_array(k, v, " " * 6, tuples=True)
-            )
-        xml.append("    </FieldData>\n")
-    xml.append(
-        f'    <Piece NumberOfPoints="{m}" NumberOfVerts="0" NumberOfLines="{n_lines}" '
-        f'NumberOfStrips="0" NumberOfPolys="{n_polys}">\n'
-    )
-    for tag, data in (("PointData", pdata), ("CellData", cdata)):
-        xml.append(f"      <{tag}>\n")
-        xml.extend(out.data_array(k, v, " " * 8) for k, v in data.items())
-        xml.append(f"      </{tag}>\n")
-    xml.append("      <Points>\n")
-    xml.append(out.data_array("Points", xyz, " " * 8))
-    xml.append("      </Points>\n      <Lines>\n")
-    xml.append(out.data_array("connectivity", cells.connectivity, " " * 8))
-    xml.append(out.data_array("offsets", cells.offsets[1:], " " * 8))
-    xml.append("      </Lines>\n")
-    if n_polys:
-        xml.append("      <Polys>\n")
-        xml.append(out.data_array("connectivity", faces.connectivity, " " * 8))
-        xml.append(out.data_array("offsets", faces.offsets[1:], " " * 8))
-        xml.append("      </Polys>\n")
-    xml.append(
-        "    </Piece>\n  </PolyData>\n"
-        '  <AppendedData encoding="raw">\n   _'
-    )
+
+    def head(out: _Appended) -> bytes:
+        """The XML up to the ``_`` that opens the appended data; ``out`` takes the arrays in
+        the order of the file."""
+        xml = [
+            ('<?xml version="1.0"?>\n'
+            f'<VTKFile type="PolyData" version="1.0" byte_order="LittleEndian" '
+            f'header_type="UInt64"{compressor}>\n'
+            "  <PolyData>\n")
+        ]
+        if fdata:
+            xml.append("    <FieldData>\n")
+            for k, v in fdata.items():
+                xml.append(
+                    out.string_array(k, v, " " * 6)
+                    if isinstance(v, list)
+                    else out.data_array(k, v, " " * 6, tuples=True)
+                )
+            xml.append("    </FieldData>\n")
+        xml.append(
+            f'    <Piece NumberOfPoints="{m}" NumberOfVerts="0" NumberOfLines="{n_lines}" '
+            f'NumberOfStrips="0" NumberOfPolys="{n_polys}">\n'
+        )
+        for tag, data in (("PointData", pdata), ("CellData", cdata)):
+            xml.append(f"      <{tag}>\n")
+            xml.extend(out.data_array(k, v, " " * 8) for k, v in data.items())
+            xml.append(f"      </{tag}>\n")
+        xml.append("      <Points>\n")
+        xml.append(out.data_array("Points", xyz, " " * 8))
+        xml.append("      </Points>\n      <Lines>\n")
+        xml.append(out.data_array("connectivity", cells.connectivity, " " * 8))
+        xml.append(out.data_array("offsets", cells.offsets[1:], " " * 8))
+        xml.append("      </Lines>\n")
+        if n_polys:
+            xml.append("      <Polys>\n")
+            xml.append(out.data_array("connectivity", faces.connectivity, " " * 8))
+            xml.append(out.data_array("offsets", faces.offsets[1:], " " * 8))
+            xml.append("      </Polys>\n")
+        xml.append(
+            "    </Piece>\n  </PolyData>\n"
+            '  <AppendedData encoding="raw">\n   _'
+        )
+        return "".join(xml).encode("utf-8")
+
     tail = b"\n  </AppendedData>\n</VTKFile>\n"
-    head = "".join(xml).encode("utf-8")
+    arrays = (xyz, cells.connectivity, cells.offsets, faces.connectivity, faces.offsets,
+              *pdata.values(), *cdata.values())
+    if sum(a.nbytes for a in arrays) >= _STREAM_BYTES:
+        # The arrays from the byte after room for the longest head this file can have, as
+        # they are compressed; then the head, padded with blanks before its ``_`` (readers
+        # skip blanks there: VTK's vtkXMLDataParser, read_vtp).
+        room = len(head(_Widest()))
+        with open(path, "wb") as f:
+            f.seek(room)
+            out = _Appended(compress, int(block_size), _Sink(f, room))
+            text = head(out)
+            f.write(tail)
+            f.seek(0)
+            f.write(text[:-1] + b" " * (room - len(text)) + b"_")
+        return room + out.offset + len(tail)
+    out = _Appended(compress, int(block_size))
+    text = head(out)
     with open(path, "wb") as f:
         if out.offset < _JOIN_BYTES:  # one write call for a small file
-            f.write(b"".join([head, *out.chunks, tail]))
+            f.write(b"".join([text, *out.chunks, tail]))
         else:  # no copy of a large one
-            f.write(head)
+            f.write(text)
             f.writelines(out.chunks)
             f.write(tail)
-    return len(head) + out.offset + len(tail)
+    return len(text) + out.offset + len(tail)
 
 
 # --------------------------------------------------------------------------- reading
