@@ -9,9 +9,9 @@ is run once first), measured from the moment the process is started:
   share of the compiled loop (timed in process, the same run), the cost of one snapshot,
   and the 353 snapshots once more over an earlier run's output (``--force`` first deletes
   its 706 files);
-* ``large``: a circle of 1e6 points, 10 steps, the initial and final snapshots; the share of
-  the stepping in the whole process (``run.json``'s ``loop_time``) and in the run, timed in
-  this process once more (no import, no start-up);
+* ``large``: a circle of 1e6 points, 10 steps, the initial and final snapshots, the fastest
+  of three processes; the share of the stepping in that process (its ``run.json``'s
+  ``loop_time``) and in the run, timed in this process once more (no import, no start-up);
 * ``ellipse``: curve shortening of the ellipse a = 2, b = 1 to t = 0.5 with the step chosen
   by accuracy (``time.tolerance``), at the N and tolerance that reach a relative area error
   (against the exact ``A = 2 pi - 2 pi t``) of 2e-4 and of 1e-6;
@@ -128,21 +128,26 @@ def fig4a(repeat: int = 5) -> dict:
             "over_earlier_s": over}
 
 
-def large(points: int = 1_000_000, steps: int = 10) -> dict:
+def large(points: int = 1_000_000, steps: int = 10, repeat: int = 3) -> dict:
+    """The circle's row: of ``repeat`` processes the fastest, and its own ``loop_time``
+    (the machine's noise between runs is ~10 % here, more than most changes)."""
     with tempfile.TemporaryDirectory() as tmp:
         tau = 1e-9
         case = _case(Path(tmp) / "big", f"curve: {{type: circle, radius: 1, points: {points}}}\n"
                      f"time: {{step: {tau}, end: {steps * tau}}}\n")
         args = ["run", str(case), "--force", "--quiet"]
         _flow(*args, env=WARM)
-        seconds, _, epoch = _flow(*args)
-        record = json.loads((case / "output" / "run.json").read_text())
+        runs = []
+        for _ in range(repeat):
+            seconds, _, epoch = _flow(*args)
+            record = json.loads((case / "output" / "run.json").read_text())
+            runs.append((seconds, record["first_step_at"] - epoch, record["loop_time"]))
+        seconds, first_step, loop_time = min(runs)
         total, loop, snapshots = _loop_share(case, [])
-    return {"points": points, "steps": steps, "process_s": seconds,
-            "first_step_s": record["first_step_at"] - epoch,
-            "process_loop_s": record["loop_time"],
-            "process_loop_share": record["loop_time"] / seconds, "run_s": total,
-            "loop_s": loop, "loop_share": loop / total, "snapshots": snapshots}
+    return {"points": points, "steps": steps, "process_s": seconds, "first_step_s": first_step,
+            "process_loop_s": loop_time, "process_loop_share": loop_time / seconds,
+            "processes_s": [run[0] for run in runs], "run_s": total, "loop_s": loop,
+            "loop_share": loop / total, "snapshots": snapshots}
 
 
 def ellipse() -> list[dict]:
@@ -236,7 +241,8 @@ def report(figures: dict) -> str:
     lines.append(f"circle of {g['points']} points, {g['steps']} steps, {g['snapshots']} snapshots: "
                  f"{g['process_s']:.2f} s, stepping {100 * g['process_loop_share']:.0f} % of "
                  f"the process, {100 * g['loop_share']:.0f} % of the run in process "
-                 f"({g['run_s']:.2f} s)")
+                 f"({g['run_s']:.2f} s); the fastest of "
+                 f"{', '.join(f'{s:.2f}' for s in g['processes_s'])} s")
     lines.append("ellipse a = 2, b = 1, curve shortening to t = 0.5, time.tolerance:")
     for row in figures["ellipse"]:
         lines.append(f"  area error {row['area_error']:.2e} (target {row['target']:.0e}): "

@@ -316,6 +316,25 @@ def test_a_large_file_written_while_it_is_compressed_is_the_same_file_but_for_bl
         assert back.field_data["name"] == ["strange \u00e9 name"]
 
 
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no named pipes here")
+def test_a_large_file_into_a_pipe_is_written_in_order(tmp_path, monkeypatch):
+    # A pipe cannot seek back to the head: the file is collected first, as a small one is.
+    import threading
+
+    xyz = awkward_floats(3 * 5000, 13).reshape(5000, 3)
+    monkeypatch.setattr(flow.io.vtp, "_STREAM_BYTES", 1000)
+    pipe = tmp_path / "pipe"
+    os.mkfifo(pipe)
+    received = []
+    reader = threading.Thread(target=lambda: received.append(pipe.read_bytes()))
+    reader.start()
+    size = write_vtp(pipe, xyz, compression="lz4", block_size=1024)
+    reader.join(timeout=60)
+    (tmp_path / "copy.vtp").write_bytes(received[0])
+    assert size == len(received[0])
+    assert read_vtp(tmp_path / "copy.vtp").points.tobytes() == xyz.tobytes()
+
+
 def test_compression_shrinks_smooth_data_and_none_is_raw(tmp_path):
     theta = np.linspace(0, 2 * np.pi, 20000, endpoint=False)
     xyz = np.column_stack([np.cos(theta), np.sin(theta), np.zeros_like(theta)])

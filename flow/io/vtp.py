@@ -612,27 +612,36 @@ def write_vtp(
     arrays = (xyz, cells.connectivity, cells.offsets, faces.connectivity, faces.offsets,
               *pdata.values(), *cdata.values())
     if sum(a.nbytes for a in arrays) >= _STREAM_BYTES:
-        # The arrays from the byte after room for the longest head this file can have, as
-        # they are compressed; then the head, padded with blanks before its ``_`` (readers
-        # skip blanks there: VTK's vtkXMLDataParser, read_vtp).
-        room = len(head(_Widest()))
         with open(path, "wb") as f:
-            f.seek(room)
-            out = _Appended(compress, int(block_size), _Sink(f, room))
+            if f.seekable():
+                # The arrays from the byte after room for the longest head this file can
+                # have, as they are compressed; then the head, padded with blanks before
+                # its ``_`` (readers skip blanks there: VTK's vtkXMLDataParser, read_vtp).
+                room = len(head(_Widest()))
+                f.seek(room)
+                out = _Appended(compress, int(block_size), _Sink(f, room))
+                text = head(out)
+                f.write(tail)
+                f.seek(0)
+                f.write(text[:-1] + b" " * (room - len(text)) + b"_")
+                return room + out.offset + len(tail)
+            out = _Appended(compress, int(block_size))  # a pipe: in order, at the end
             text = head(out)
-            f.write(tail)
-            f.seek(0)
-            f.write(text[:-1] + b" " * (room - len(text)) + b"_")
-        return room + out.offset + len(tail)
+            return _write_in_order(f, text, out, tail)
     out = _Appended(compress, int(block_size))
     text = head(out)
     with open(path, "wb") as f:
-        if out.offset < _JOIN_BYTES:  # one write call for a small file
-            f.write(b"".join([text, *out.chunks, tail]))
-        else:  # no copy of a large one
-            f.write(text)
-            f.writelines(out.chunks)
-            f.write(tail)
+        return _write_in_order(f, text, out, tail)
+
+
+def _write_in_order(f: Any, text: bytes, out: _Appended, tail: bytes) -> int:
+    """Write a head, its collected appended data and the tail; return the bytes written."""
+    if out.offset < _JOIN_BYTES:  # one write call for a small file
+        f.write(b"".join([text, *out.chunks, tail]))
+    else:  # no copy of a large one
+        f.write(text)
+        f.writelines(out.chunks)
+        f.write(tail)
     return len(text) + out.offset + len(tail)
 
 
