@@ -10,12 +10,30 @@ file is left behind, which every reader of this package ignores.
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import secrets
+import sys
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
-__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text", "fsync_directory"]
+__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text", "fsync_directory",
+           "linux_libc"]
+
+
+@functools.cache
+def linux_libc(name: str) -> Any | None:
+    """The C library's function ``name`` through :mod:`ctypes` on Linux (``syncfs``,
+    ``sync_file_range``), or None: another system, or a C library without it."""
+    if not sys.platform.startswith("linux"):
+        return None
+    import ctypes  # only here: a few ms of import that a run without snapshots need not pay
+
+    try:
+        return getattr(ctypes.CDLL(None, use_errno=True), name, None)
+    except OSError:  # pragma: no cover - no loadable C library
+        return None
 
 
 def fsync_directory(directory: str | os.PathLike[str]) -> None:

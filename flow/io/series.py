@@ -54,7 +54,7 @@ import numpy as np
 import numpy.typing as npt
 
 from flow.errors import FlowError
-from flow.io.atomic import atomic_write_text, fsync_directory
+from flow.io.atomic import atomic_write_text, fsync_directory, linux_libc
 from flow.io.vtp import (
     COMPRESSIONS,
     DEFAULT_COMPRESSION,
@@ -238,17 +238,9 @@ def _fsync_file(path: Path) -> None:
         os.close(fd)
 
 
-@functools.cache
 def _syncfs() -> Callable[[int], int] | None:
     """Linux's ``syncfs(fd)`` from the C library, or None where there is none."""
-    if not sys.platform.startswith("linux"):
-        return None
-    import ctypes  # only here: a few ms of import that a run without snapshots need not pay
-
-    try:
-        return getattr(ctypes.CDLL(None, use_errno=True), "syncfs", None)
-    except OSError:  # pragma: no cover - no loadable C library
-        return None
+    return linux_libc("syncfs")
 
 
 def _sync_files(paths: list[Path], directory: Path) -> None:

@@ -58,6 +58,8 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 import numpy.typing as npt
 
+from flow.io.atomic import linux_libc
+
 if TYPE_CHECKING:
     from concurrent.futures import ThreadPoolExecutor
 
@@ -367,14 +369,11 @@ class _Sink:
 @functools.cache
 def _writeback() -> Callable[[int, int, int], int] | None:
     """``sync_file_range(fd, offset, nbytes, SYNC_FILE_RANGE_WRITE)``, or None off Linux."""
-    if not sys.platform.startswith("linux"):
+    function = linux_libc("sync_file_range")
+    if function is None:
         return None
-    import ctypes  # only for large files: a few ms of import
+    import ctypes  # loaded already by linux_libc
 
-    try:
-        function = ctypes.CDLL(None, use_errno=True).sync_file_range
-    except (OSError, AttributeError):  # pragma: no cover - no such C library function
-        return None
     function.argtypes = (ctypes.c_int, ctypes.c_int64, ctypes.c_int64, ctypes.c_uint)
     function.restype = ctypes.c_int
     start_writeback = 2  # SYNC_FILE_RANGE_WRITE: start writing the dirty pages, do not wait
