@@ -112,14 +112,13 @@ def keep_freed_memory() -> bool:
     against 2.52-2.67 s. The process's memory stays at its peak until it exits, which is
     the run's end. Does nothing where there is no glibc.
     """
-    if not sys.platform.startswith("linux"):
-        return False
-    import ctypes
+    from flow.io.atomic import linux_libc  # flow run imports flow.io next anyway
 
-    try:
-        mallopt = ctypes.CDLL(None).mallopt
-    except (OSError, AttributeError):  # pragma: no cover - not glibc (musl has no mallopt)
+    mallopt = linux_libc("mallopt")
+    if mallopt is None:  # not Linux, or not glibc (musl has no mallopt)
         return False
+    import ctypes  # loaded already by linux_libc
+
     mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int
     return all(mallopt(option, value) == 1 for option, value in (
         (_M_MMAP_THRESHOLD, _HEAP_BLOCKS), (_M_TRIM_THRESHOLD, 1 << 30),
